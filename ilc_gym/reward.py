@@ -1,0 +1,97 @@
+"""The per-trial reward and the episode score, shared by the environment and the tuners.
+
+Physics-free and Gymnasium-free so that every tuning policy is scored by the same
+numbers. The formula (also in the env docstring):
+
+    r_l = -log10(1 + e_l / e_floor)
+          - w_mono * min(rise_cap, max(0, e_l - e_{l-1}) / (e_{l-1} + e_floor))
+
+with the monotonicity term only for l >= 1. ``e_floor`` (default 1e-6 rad, the
+paper's stated Runge-Kutta accuracy) makes the error term finite at e = 0 and makes
+the rise term scale-free above the floor but nearly free for wiggles below it.
+Since a non-diverged trial has e_l <= divergence_bound, r_l lies in
+[r_min, 0] with ``r_min = -log10(1 + bound / e_floor) - w_mono * rise_cap``.
+A diverged trial ends the episode with ``r_min * (1 + remaining)``, the worst
+reward for itself and for every trial left in the budget, so that diverging is
+never cheaper than running on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RewardConfig", "episode_return", "trial_reward"]
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the reward; all finite and positive."""
+
+    e_floor: float = 1e-6  # [rad] numerical floor of e_l^max
+    w_mono: float = 1.0  # weight of the relative-rise penalty
+    rise_cap: float = 10.0  # cap on the relative rise (keeps the reward bounded)
+    divergence_bound: float = 1.0e3  # [rad] must equal the simulator's bound
+
+    def __post_init__(self) -> None:
+        for name in ("e_floor", "rise_cap", "divergence_bound"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if not (isinstance(self.w_mono, (int, float)) and math.isfinite(self.w_mono)):
+            raise ValueError(f"w_mono must be finite, got {self.w_mono!r}")
+        if self.w_mono < 0:
+            raise ValueError(f"w_mono must be >= 0, got {self.w_mono}")
+
+    @property
+    def r_min(self) -> float:
+        """The worst reward of a non-diverged trial."""
+        return -math.log10(1.0 + self.divergence_bound / self.e_floor) - self.w_mono * self.rise_cap
+
+
+def trial_reward(
+    e: float,
+    e_prev: float | None,
+    diverged: bool,
+    cfg: RewardConfig,
+    remaining: int = 0,
+) -> float:
+    """Reward of one trial with e_l^max = ``e`` after ``e_prev`` (None for l = 0).
+
+    ``remaining`` is the number of trials left in the budget after this one; it only
+    matters on divergence.
+    """
+    if diverged or not math.isfinite(e):
+        return float(cfg.r_min * (1 + max(0, int(remaining))))
+    e = min(max(e, 0.0), cfg.divergence_bound)
+    r = -math.log10(1.0 + e / cfg.e_floor)
+    if e_prev is not None and e > e_prev:
+        rise = (e - e_prev) / (e_prev + cfg.e_floor)
+        r -= cfg.w_mono * min(cfg.rise_cap, rise)
+    return float(r)
+
+
+def episode_return(
+    e_max: np.ndarray,
+    diverged_at: int | None,
+    cfg: RewardConfig,
+    budget: int | None = None,
+) -> float:
+    """Sum of :func:`trial_reward` over a run's e_l^max history.
+
+    ``diverged_at`` is the trial index of a divergence (its e entries are ignored).
+    ``budget`` (default ``len(e_max)``) sets the trials left at a divergence.
+    """
+    e_max = np.asarray(e_max, dtype=np.float64)
+    budget = len(e_max) if budget is None else budget
+    total = 0.0
+    prev: float | None = None
+    stop = len(e_max) if diverged_at is None else diverged_at
+    for ell in range(stop):
+        total += trial_reward(float(e_max[ell]), prev, False, cfg)
+        prev = float(e_max[ell])
+    if diverged_at is not None:
+        total += trial_reward(math.inf, prev, True, cfg, remaining=budget - diverged_at - 1)
+    return float(total)

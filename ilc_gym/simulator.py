@@ -1,0 +1,330 @@
+"""The PD-P NILC simulator: configuration, single and batched learning runs.
+
+:class:`ILCSimulator` holds one configuration (plant, model, friction, trajectory,
+grid) and runs trials on the compiled kernel or, for validation, on the scipy
+reference. :func:`run_ilc` is the one-call entry point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ilc_gym import kernel
+from ilc_gym.gains import validate_gains, validate_schedule
+from ilc_gym.model import FRICTION_MODELS, Planar2LinkModel, make_model
+from ilc_gym.params import ArmParams
+from ilc_gym.trajectory import DesiredTrajectory, get_trajectory
+
+__all__ = [
+    "DEFAULT_DIVERGENCE_BOUND",
+    "DEFAULT_FRICTION",
+    "DEFAULT_FRICTION_EPS",
+    "DEFAULT_N_SAMPLES",
+    "OPERATOR_POINTS",
+    "BatchResult",
+    "ILCResult",
+    "ILCSimulator",
+    "TrialResult",
+    "run_ilc",
+]
+
+#: Default Coulomb model: ``"tanh"`` with width 0.01 rad/s (see README, "Friction").
+#: The paper's ``"sign"`` model is one keyword away; with it the learned error floor
+#: depends on whether the velocity reversal at t = pi falls on a grid point.
+DEFAULT_FRICTION = "tanh"
+DEFAULT_FRICTION_EPS = 1e-2  # [rad/s]
+#: Default grid: 1001 points on [0, 2 pi], h = 2 pi / 1000 = 6.28 ms.
+DEFAULT_N_SAMPLES = 1001
+#: A trial whose ||e(t)||_2 passes this many radians is stopped and reported diverged.
+DEFAULT_DIVERGENCE_BOUND = 1.0e3
+MIN_N_SAMPLES = 11
+#: Where the learning operator L = A_hat(q) is evaluated: on the previous trial's
+#: trajectory q_l (eq. 10, the default) or on the current one q_{l+1} (eq. 2 as printed).
+OPERATOR_POINTS = ("previous", "current")
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Outcome of one trial (copies, safe to keep)."""
+
+    e_max: float  # [rad] max_t ||e(t)||_2
+    e_max_joint: np.ndarray  # [rad] (2,) max_t |e_i(t)|
+    e_rms: float  # [rad] RMS over the grid of ||e(t)||_2
+    diverged: bool
+
+
+@dataclass(frozen=True)
+class ILCResult:
+    """Outcome of a learning run of ``n_trials`` trials, l = 0 .. n_trials - 1.
+
+    After a divergence at trial ``diverged_at``, that and every later entry of the
+    error arrays hold the simulator's ``divergence_bound`` (never NaN or inf).
+    """
+
+    e_max: np.ndarray  # [rad] (n_trials,) e_l^max of each trial
+    e_max_joint: np.ndarray  # [rad] (n_trials, 2)
+    e_rms: np.ndarray  # [rad] (n_trials,)
+    diverged: bool
+    diverged_at: int | None
+    gains: np.ndarray  # (n_trials, 4) gains used in each trial
+    t: np.ndarray  # [s] (n_samples,) the time grid
+    q: np.ndarray | None = field(default=None, repr=False)  # (n_trials, n, 4) if recorded
+
+    @property
+    def n_trials(self) -> int:
+        return int(self.e_max.shape[0])
+
+    @property
+    def monotone(self) -> bool:
+        """True if e_l^max never rises from one trial to the next (and no divergence)."""
+        return bool(not self.diverged and np.all(np.diff(self.e_max) <= 0.0))
+
+    @property
+    def peak(self) -> float:
+        """e^max of the learning procedure: max over l of e_l^max."""
+        return float(self.e_max.max())
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Outcome of B independent learning runs."""
+
+    e_max: np.ndarray  # [rad] (B, n_trials)
+    e_max_joint: np.ndarray  # [rad] (B, n_trials, 2)
+    e_rms: np.ndarray  # [rad] (B, n_trials)
+    diverged: np.ndarray  # (B,) bool
+    diverged_at: np.ndarray  # (B,) int, -1 where none
+    gains: np.ndarray  # (B, n_trials, 4)
+
+
+def _check_int(value: object, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+class ILCSimulator:
+    """A PD-P NILC configuration: plant, controller model, trajectory and grid.
+
+    Args:
+        friction: Coulomb model, ``"tanh"`` (the default) or ``"sign"`` (eq. 7 as printed).
+        friction_eps: width [rad/s] of the tanh model.
+        plant: parameters of the simulated arm (left side of eq. 6); a name,
+            ``ArmParams`` or dict. Default: Table 1's standard set.
+        model: parameters of the controller's model (A_hat, b_hat, ... in eqs. 2-3).
+            Default: Table 1's estimated set.
+        trajectory: desired trajectory, a name (``"paper_eq9"``), a
+            ``DesiredTrajectory`` or sampled positions (m, 2).
+        n_samples: points of the uniform time grid (RK4 steps + 1).
+        operator: ``"previous"`` (L = A_hat(q_l), eq. 10) or ``"current"``
+            (L = A_hat(q_{l+1}), eq. 2 as printed).
+        divergence_bound: [rad] ||e(t)||_2 above which a trial counts as diverged.
+    """
+
+    def __init__(
+        self,
+        *,
+        friction: str = DEFAULT_FRICTION,
+        friction_eps: float = DEFAULT_FRICTION_EPS,
+        plant: str | ArmParams | dict = "standard",
+        model: str | ArmParams | dict = "estimated",
+        trajectory: str | DesiredTrajectory | np.ndarray = "paper_eq9",
+        n_samples: int = DEFAULT_N_SAMPLES,
+        operator: str = "previous",
+        divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
+    ) -> None:
+        if friction not in FRICTION_MODELS:
+            raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
+        if operator not in OPERATOR_POINTS:
+            raise ValueError(f"operator must be one of {OPERATOR_POINTS}, got {operator!r}")
+        self.n_samples = _check_int(n_samples, "n_samples", MIN_N_SAMPLES)
+        if not (isinstance(divergence_bound, (int, float)) and divergence_bound > 0) or not (
+            math.isfinite(divergence_bound)
+        ):
+            raise ValueError(f"divergence_bound must be finite and > 0, got {divergence_bound!r}")
+        self.plant: Planar2LinkModel = make_model(plant, friction, friction_eps, parameter="plant")
+        self.model: Planar2LinkModel = make_model(model, friction, friction_eps, parameter="model")
+        self.trajectory = get_trajectory(trajectory)
+        self.operator = operator
+        self.divergence_bound = float(divergence_bound)
+        self.t = np.linspace(0.0, self.trajectory.duration, self.n_samples)
+        self.h = float(self.trajectory.duration / (self.n_samples - 1))
+        self.traj = self.trajectory.half_grid(self.n_samples)
+        self.x0 = np.ascontiguousarray(self.traj[0, :2, :].reshape(4))  # q_l(0) = q_d(0)
+        self.pt = self.plant.kernel_params()
+        self.pe = self.model.kernel_params()
+
+    @property
+    def current_operator(self) -> bool:
+        return self.operator == "current"
+
+    def zero_feedforward(self) -> np.ndarray:
+        """u_0 = 0 on the grid, shape (n_samples, 2)."""
+        return np.zeros((self.n_samples, 2))
+
+    # -- learning runs ---------------------------------------------------------------
+    def run(
+        self,
+        gains: object,
+        n_trials: int = 40,
+        *,
+        u0: np.ndarray | None = None,
+        record: bool = False,
+    ) -> ILCResult:
+        """A learning run of ``n_trials`` trials from ``u0`` (default 0).
+
+        ``gains`` is (Kp, Kv, Lp, Lv) or a per-trial schedule (n_trials, 4).
+        ``record=True`` keeps every trial's sampled state in ``ILCResult.q``.
+        """
+        n_trials = _check_int(n_trials, "n_trials", 1)
+        schedule = validate_schedule(gains, n_trials)
+        u0 = self._check_u(u0, "u0")
+        e_out = np.zeros((n_trials, kernel.N_STATS))
+        q_hist = np.zeros((n_trials if record else 1, self.n_samples, 4))
+        div = kernel.run_single(
+            self.pt, self.pe, self.traj, self.h, self.x0, u0, schedule,
+            self.current_operator, self.divergence_bound, e_out, q_hist,
+        )  # fmt: skip
+        return ILCResult(
+            e_max=e_out[:, 0].copy(),
+            e_max_joint=e_out[:, 1:3].copy(),
+            e_rms=e_out[:, 3].copy(),
+            diverged=div >= 0,
+            diverged_at=int(div) if div >= 0 else None,
+            gains=schedule.copy(),
+            t=self.t.copy(),
+            q=q_hist if record else None,
+        )
+
+    def run_batch(
+        self,
+        gains: object,
+        n_trials: int = 40,
+        *,
+        plants: np.ndarray | None = None,
+        models: np.ndarray | None = None,
+    ) -> BatchResult:
+        """B independent runs in parallel on all cores.
+
+        ``gains`` is (B, 4) constant gains or (B, n_trials, 4) schedules.
+        ``plants``/``models`` optionally give per-run kernel parameter vectors (B, 11).
+        """
+        n_trials = _check_int(n_trials, "n_trials", 1)
+        g = np.asarray(gains, dtype=np.float64)
+        if g.ndim not in (2, 3) or g.shape[0] < 1:
+            raise ValueError(f"gains must have shape (B, 4) or (B, n_trials, 4), got {g.shape}")
+        schedules = np.ascontiguousarray(
+            np.stack(
+                [validate_schedule(gb, n_trials, parameter=f"gains[{b}]") for b, gb in enumerate(g)]
+            )
+        )
+        nb = schedules.shape[0]
+        pt = self._per_run(plants, self.pt, nb, "plants")
+        pe = self._per_run(models, self.pe, nb, "models")
+        e_out = np.zeros((nb, n_trials, kernel.N_STATS))
+        div = np.full(nb, -1, dtype=np.int64)
+        kernel.run_batch(
+            pt, pe, self.traj, self.h, self.x0, self.zero_feedforward(), schedules,
+            self.current_operator, self.divergence_bound, e_out, div,
+        )  # fmt: skip
+        return BatchResult(
+            e_max=e_out[..., 0].copy(),
+            e_max_joint=e_out[..., 1:3].copy(),
+            e_rms=e_out[..., 3].copy(),
+            diverged=div >= 0,
+            diverged_at=div,
+            gains=schedules,
+        )
+
+    # -- single trials (used by the environment) -------------------------------------
+    def trial(
+        self, u: np.ndarray, w: np.ndarray, gains: object
+    ) -> tuple[TrialResult, np.ndarray, np.ndarray, np.ndarray]:
+        """One trial on feedforward ``(u, w)``; returns (result, q, u_next, w_next).
+
+        ``q`` is the sampled state (n, 4) of the trial. ``w`` is zero unless
+        ``operator="current"``.
+        """
+        g = validate_gains(gains)
+        n = self.n_samples
+        q = np.empty((n, 4))
+        u_nx = np.empty((n, 2))
+        w_nx = np.empty((n, 2))
+        stats = np.zeros(kernel.N_STATS)
+        status = kernel.trial(
+            self.pt, self.pe, self.traj, self.h, self.x0, self._check_u(u, "u"),
+            self._check_u(w, "w"), g, self.current_operator, self.divergence_bound,
+            q, u_nx, w_nx, stats,
+        )  # fmt: skip
+        res = TrialResult(float(stats[0]), stats[1:3].copy(), float(stats[3]), status != 0)
+        return res, q, u_nx, w_nx
+
+    def _check_u(self, u: np.ndarray | None, name: str) -> np.ndarray:
+        if u is None:
+            return self.zero_feedforward()
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        if u.shape != (self.n_samples, 2):
+            raise ValueError(f"{name} must have shape ({self.n_samples}, 2), got {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"{name} must be finite")
+        return u
+
+    @staticmethod
+    def _per_run(vecs: np.ndarray | None, default: np.ndarray, nb: int, name: str) -> np.ndarray:
+        if vecs is None:
+            return np.ascontiguousarray(np.broadcast_to(default, (nb, default.size)))
+        v = np.ascontiguousarray(vecs, dtype=np.float64)
+        if v.shape != (nb, default.size) or not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} must be finite with shape ({nb}, {default.size})")
+        return v
+
+
+def run_ilc(
+    gains: object,
+    n_trials: int = 40,
+    *,
+    friction: str = DEFAULT_FRICTION,
+    friction_eps: float = DEFAULT_FRICTION_EPS,
+    plant: str | ArmParams | dict = "standard",
+    model: str | ArmParams | dict = "estimated",
+    trajectory: str | DesiredTrajectory | np.ndarray = "paper_eq9",
+    n_samples: int = DEFAULT_N_SAMPLES,
+    operator: str = "previous",
+    divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
+    record: bool = False,
+    backend: str = "numba",
+) -> ILCResult:
+    """Simulate a PD-P NILC learning run on the TT3000 (paper eqs. 2, 3, 10).
+
+    Args:
+        gains: (Kp, Kv, Lp, Lv), non-negative, or a schedule of shape (n_trials, 4).
+        n_trials: number of trials l = 0 .. n_trials - 1; trial 0 runs on u_0 = 0.
+        backend: ``"numba"`` (compiled RK4 kernel) or ``"scipy"`` (``solve_ivp``
+            reference, slow, for validation).
+        Other keywords: see :class:`ILCSimulator`.
+
+    Returns:
+        An :class:`ILCResult`; ``res.e_max[l]`` is e_l^max [rad].
+
+    Example:
+        >>> res = run_ilc((1, 8, 2, 8), n_trials=40)
+        >>> res.e_max.shape, res.diverged
+        ((40,), False)
+    """
+    sim = ILCSimulator(
+        friction=friction, friction_eps=friction_eps, plant=plant, model=model,
+        trajectory=trajectory, n_samples=n_samples, operator=operator,
+        divergence_bound=divergence_bound,
+    )  # fmt: skip
+    if backend == "numba":
+        return sim.run(gains, n_trials, record=record)
+    if backend == "scipy":
+        from ilc_gym.reference import reference_run
+
+        return reference_run(sim, gains, n_trials, record=record)
+    raise ValueError(f"backend must be 'numba' or 'scipy', got {backend!r}")
