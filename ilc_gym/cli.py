@@ -1,0 +1,45 @@
+"""The ``ilc-gym`` console script: one subcommand per job, each with ``--help``.
+
+Subcommands are dispatched lazily so that ``ilc-gym run`` works without the RL
+extras; each target module exposes ``main(argv: list[str] | None) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand -> (module with main(argv), one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("ilc_gym.run_cli", "one learning run at given gains; prints the e_l^max table"),
+    "bench": ("ilc_gym.bench", "measure kernel / reference / env throughput"),
+    "reproduce": ("ilc_gym.reproduce", "regenerate the paper's figures and comparison table"),
+    "tune": ("agents.cli", "run one tuning policy on TT3000ILC-v0"),
+    "compare": ("agents.compare", "compare every tuning policy on equal trial budgets"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ilc-gym``."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = argparse.ArgumentParser(
+        prog="ilc-gym",
+        description="Benchmark for tuning PD-P nonlinear iterative learning control (TT3000).",
+    )
+    parser.add_argument("command", choices=sorted(COMMANDS), help="subcommand")
+    parser.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the subcommand")
+    if not argv or argv[0] in ("-h", "--help"):
+        parser.print_help()
+        print("\nsubcommands:")
+        for name, (_, text) in COMMANDS.items():
+            print(f"  {name:<10} {text}")
+        return 0
+    ns = parser.parse_args(argv[:1])
+    module_name, _ = COMMANDS[ns.command]
+    module = importlib.import_module(module_name)
+    return int(module.main(argv[1:]) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
