@@ -25,3 +25,20 @@ __all__ = [
     "run_ilc",
     "validate_gains",
 ]
+
+# -- Gymnasium registration (import ilc_gym registers TT3000ILC-v0) --------------------
+import gymnasium as _gym
+
+from ilc_gym.env import DEFAULT_BUDGET, TT3000ILCEnv, gains_to_action
+from ilc_gym.vector_env import TT3000ILCVectorEnv
+
+ENV_ID = "TT3000ILC-v0"
+if ENV_ID not in _gym.registry:
+    _gym.register(
+        id=ENV_ID,
+        entry_point="ilc_gym.env:TT3000ILCEnv",
+        vector_entry_point="ilc_gym.vector_env:TT3000ILCVectorEnv",
+        max_episode_steps=DEFAULT_BUDGET,
+        kwargs={"action_mode": "absolute", "budget": DEFAULT_BUDGET},
+    )
+__all__ += ["ENV_ID", "TT3000ILCEnv", "TT3000ILCVectorEnv", "gains_to_action"]

@@ -1,0 +1,270 @@
+"""The batched form of ``TT3000ILC-v0``: N learning runs, one parallel kernel call per step.
+
+``gym.make_vec("TT3000ILC-v0", num_envs=N)`` builds :class:`TT3000ILCVectorEnv`
+through the registered ``vector_entry_point``. Each ``step`` runs the N sub-envs'
+trials in a single :func:`ilc_gym.kernel.trial_batch` call (numba ``prange`` over
+the runs) and returns the same numbers, bit for bit, as N serial
+:class:`ilc_gym.env.TT3000ILCEnv` (the per-env arithmetic is shared through
+:class:`ilc_gym.env.EnvCore`), and the same obs, rewards, flags and infos as
+``gym.make_vec(..., vectorization_mode="sync",
+vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})``.
+
+Autoreset is **same-step** (``metadata["autoreset_mode"] = AutoresetMode.SAME_STEP``):
+every step runs a trial in every sub-env, so the batch stays full. A sub-env whose
+episode ends in a step is reset in that same step: the returned observation is its
+reset observation, the final observation and info are in ``info["final_obs"]`` and
+``info["final_info"]`` (masks ``info["_final_obs"]``, ``info["_final_info"]``), and
+its entries of the top-level info keys are masked out (``info["_e_max"][i]`` False).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ilc_gym import kernel
+from ilc_gym.env import OBS_DIM, OBS_HIGH, OBS_LOW, EnvCore, render_frame
+
+__all__ = ["TT3000ILCVectorEnv"]
+
+_INFO_KEYS = ("e_max", "e_max_joint", "e_rms", "gains", "trial", "monotone", "diverged")
+
+
+class TT3000ILCVectorEnv(VectorEnv):
+    """``num_envs`` copies of ``TT3000ILC-v0`` stepped by one batched kernel call.
+
+    Args:
+        num_envs: number of sub-environments N.
+        max_episode_steps: the time limit ``make_vec`` passes from the registration
+            (40); episodes are truncated at ``min(budget, max_episode_steps)``
+            trials, as ``TimeLimit`` does for the single env. None or -1: no limit
+            beyond ``budget``.
+        render_mode: None or ``"rgb_array"`` (one frame per sub-env).
+        **env_kwargs: the keyword arguments of :class:`ilc_gym.env.TT3000ILCEnv`.
+
+    Spaces, reward, observation and the per-env info keys are those of the single
+    env; ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list gives one seed each),
+    and ``reset(options={"gains": g})`` takes (4,) for all or (N, 4) per sub-env.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 4,
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.core = core = EnvCore(**env_kwargs)
+        self.budget = core.budget
+        if max_episode_steps is None or max_episode_steps == -1:
+            self.limit = core.budget
+        else:
+            if isinstance(max_episode_steps, bool) or max_episode_steps < 1:
+                raise ValueError(
+                    f"max_episode_steps must be >= 1, None or -1, got {max_episode_steps!r}"
+                )
+            self.limit = min(core.budget, int(max_episode_steps))
+        self.single_action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.single_observation_space = spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+        nb, n, sim = self.num_envs, core.sim.n_samples, core.sim
+        # per-run kernel inputs, built once (the hot path only swaps buffers)
+        self._pt = np.ascontiguousarray(np.broadcast_to(sim.pt, (nb, sim.pt.size)))
+        self._pe = np.ascontiguousarray(np.broadcast_to(sim.pe, (nb, sim.pe.size)))
+        self._x0 = np.ascontiguousarray(np.broadcast_to(sim.x0, (nb, 4)))
+        self._u = np.zeros((nb, n, 2))
+        self._w = np.zeros((nb, n, 2))
+        self._u_nx = np.empty((nb, n, 2))
+        self._w_nx = np.empty((nb, n, 2))
+        self._q = np.zeros((nb, n, 4))
+        self._stats = np.zeros((nb, kernel.N_STATS))
+        self._status = np.zeros(nb, dtype=np.int64)
+        self._gains = np.zeros((nb, 4))
+        self._coords = np.zeros((nb, 4))
+        self._obs = np.zeros((nb, OBS_DIM), np.float32)
+        self._trial = np.zeros(nb, dtype=np.int64)
+        self._e_prev: list[float | None] = [None] * nb
+        self._monotone = [True] * nb
+        self._e_hist: list[list[float]] = [[] for _ in range(nb)]
+        self._has_q = np.zeros(nb, dtype=bool)
+        self._rngs: list[np.random.Generator | None] = [None] * nb
+        self._started = False
+
+    # -- reset -----------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        nb = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * nb
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(nb)]
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        else:
+            seeds = list(seed)
+            if len(seeds) != nb:
+                raise ValueError(f"seed must be an int or a list of {nb} seeds, got {len(seeds)}")
+        gains = None if not options else options.get("gains")
+        if gains is not None:
+            g = np.asarray(gains, dtype=np.float64)
+            per_env = g.ndim == 2
+            if per_env and g.shape[0] != nb:
+                raise ValueError(
+                    f'options["gains"] must have shape (4,) or ({nb}, 4), got {g.shape}'
+                )
+        for i in range(nb):
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+            opt = None if gains is None else {"gains": g[i] if per_env else g}
+            self._reset_one(i, opt)
+        self._started = True
+        return self._obs.copy(), {}
+
+    def _reset_one(self, i: int, options: dict | None) -> None:
+        self._coords[i] = self.core.start_coords(self._rngs[i], options)
+        self._u[i] = 0.0  # u_0 = 0
+        self._w[i] = 0.0
+        self._trial[i] = 0
+        self._e_prev[i] = None
+        self._monotone[i] = True
+        self._e_hist[i] = []
+        self._has_q[i] = False
+        self.core.observe(self._obs[i], None, None, None, self._coords[i], 0, True)
+
+    # -- step ------------------------------------------------------------------------
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise ResetNeeded("call reset() before step()")
+        nb, core = self.num_envs, self.core
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (nb, 4):
+            raise ValueError(f"actions must have shape ({nb}, 4), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (no NaN or inf)")
+        space = core.space
+        for i in range(nb):
+            # row by row, exactly as the single env, so the numbers match bit for bit
+            c = core.next_coords(self._coords[i], a[i])
+            self._coords[i] = c
+            self._gains[i] = space.to_gains(c)
+        sim = core.sim
+        kernel.trial_batch(
+            self._pt,
+            self._pe,
+            sim.traj,
+            sim.h,
+            self._x0,
+            self._u,
+            self._w,
+            self._gains,
+            sim.current_operator,
+            sim.divergence_bound,
+            self._q,
+            self._u_nx,
+            self._w_nx,
+            self._stats,
+            self._status,
+        )  # fmt: skip, eqs. (10) and (2) for every run at once
+        self._u, self._u_nx = self._u_nx, self._u
+        self._w, self._w_nx = self._w_nx, self._w
+
+        rewards = np.zeros(nb)
+        terminated = np.zeros(nb, dtype=np.bool_)
+        truncated = np.zeros(nb, dtype=np.bool_)
+        stats = self._stats.tolist()
+        status = self._status.tolist()
+        trials = self._trial.tolist()
+        for i in range(nb):
+            e, diverged, ell = stats[i][0], status[i] != 0, trials[i]
+            r, mono_step = core.score(e, self._e_prev[i], diverged, ell)
+            rewards[i] = r
+            self._monotone[i] = self._monotone[i] and mono_step
+            core.observe(
+                self._obs[i], e, self._stats[i, 1:3], self._e_prev[i], self._coords[i],
+                ell + 1, self._monotone[i],
+            )  # fmt: skip
+            terminated[i] = diverged
+            truncated[i] = (not diverged) and ell + 1 >= self.limit
+            self._e_prev[i] = e
+            self._trial[i] = ell + 1
+            if self.render_mode is not None:
+                self._e_hist[i].append(e)
+                self._has_q[i] = True
+        done = terminated | truncated
+        info = self._infos(terminated, done)
+        if done.any():
+            final_obs = np.full(nb, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = self._obs[i].copy()
+                self._reset_one(int(i), None)
+            info["final_obs"] = final_obs
+            info["_final_obs"] = done.copy()
+        return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _infos(self, terminated: np.ndarray, done: np.ndarray) -> dict[str, Any]:
+        """Per-key arrays with ``_key`` masks, laid out as ``SyncVectorEnv`` lays them."""
+        values = {
+            "e_max": self._stats[:, 0].copy(),
+            "e_max_joint": self._stats[:, 1:3].copy(),
+            "e_rms": self._stats[:, 3].copy(),
+            "gains": self._gains.copy(),
+            "trial": self._trial - 1,
+            "monotone": np.array(self._monotone, dtype=np.bool_),
+            "diverged": terminated.copy(),
+        }
+        info: dict[str, Any] = {}
+        live = ~done
+        if live.any():
+            for key in _INFO_KEYS:
+                v = values[key].copy()
+                v[done] = 0
+                info[key] = v
+                info[f"_{key}"] = live.copy()
+        if done.any():
+            final: dict[str, Any] = {}
+            for key in _INFO_KEYS:
+                v = values[key]
+                v[live] = 0
+                final[key] = v
+                final[f"_{key}"] = done.copy()
+            info["final_info"] = final
+            info["_final_info"] = done.copy()
+        return info
+
+    # -- rendering and closing ---------------------------------------------------------
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            return None
+        return tuple(
+            render_frame(self.core, self._e_hist[i], self._q[i] if self._has_q[i] else None)
+            for i in range(self.num_envs)
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._started = False
