@@ -1,0 +1,119 @@
+"""Grid search over (Kp, Kv, Lp, Lv) on a log-spaced grid, run on the batched kernel.
+
+Grid: each gain takes the value 0 plus ``m`` log-spaced values, the geometric
+centres of ``m`` equal log-bins of [``g_lo``, ``g_hi``] = [0.25, 16]. So m = 1
+gives {0, 2}, m = 3 gives {0, 0.5, 2, 8} (the paper's 2 and 8 on the grid),
+m = 4 gives {0, 0.42, 1.19, 3.36, 9.51}.
+
+Fitting the budget: a full grid with k = m + 1 levels per gain costs
+k^4 * horizon trials. The levels are grown one gain at a time, round robin in the
+order Kv, Kp, Lv, Lp (most to least influential in Fig. 6-7), while the product of
+level counts times the horizon stays within the budget. Every grid point is one
+learning run of ``horizon`` trials; the best point by the shared score (episode
+return) wins, ties going to the earlier point. Deterministic; ``seed`` is unused.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.base import (
+    BudgetedSimulator,
+    BudgetExceeded,
+    EnvConfig,
+    TuningResult,
+    result_from_budgeted,
+)
+
+__all__ = ["GridConfig", "GridTuner", "grid_levels", "grid_points", "levels_for_budget"]
+
+GROW_ORDER = (1, 0, 3, 2)  # Kv, Kp, Lv, Lp
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """Range and size limits of the grid."""
+
+    g_lo: float = 0.25  # lower end of the log range of non-zero levels
+    g_hi: float = 16.0  # upper end of the log range of non-zero levels
+    max_levels: int = 8  # at most this many levels (0 included) per gain
+    chunk: int = 64  # grid points per batched-kernel call (progress granularity)
+
+    def __post_init__(self) -> None:
+        if not (0 < self.g_lo < self.g_hi):
+            raise ValueError(f"need 0 < g_lo < g_hi, got g_lo={self.g_lo}, g_hi={self.g_hi}")
+        if self.max_levels < 1:
+            raise ValueError(f"max_levels must be >= 1, got {self.max_levels}")
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
+
+
+def grid_levels(k: int, g_lo: float = 0.25, g_hi: float = 16.0) -> np.ndarray:
+    """k levels of one gain: 0 and the log-bin centres of k - 1 bins of [g_lo, g_hi]."""
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    m = k - 1
+    if m == 0:
+        return np.zeros(1)
+    lo, hi = np.log(g_lo), np.log(g_hi)
+    centres = lo + (hi - lo) * (np.arange(m) + 0.5) / m
+    return np.concatenate([[0.0], np.exp(centres)])
+
+
+def levels_for_budget(budget: int, horizon: int, max_levels: int = 8) -> tuple[int, ...]:
+    """Levels per gain (Kp, Kv, Lp, Lv) of the largest round-robin grid within budget."""
+    runs = budget // horizon
+    if runs < 1:
+        raise BudgetExceeded(f"grid: budget {budget} < one run of {horizon} trials")
+    k = [1, 1, 1, 1]
+    grown = True
+    while grown:
+        grown = False
+        for i in GROW_ORDER:
+            if k[i] >= max_levels:
+                continue
+            trial = list(k)
+            trial[i] += 1
+            if int(np.prod(trial)) <= runs:
+                k = trial
+                grown = True
+    return tuple(k)
+
+
+def grid_points(levels: tuple[int, ...], cfg: GridConfig | None = None) -> np.ndarray:
+    """All grid points (prod(levels), 4) in lexicographic (Kp, Kv, Lp, Lv) order."""
+    cfg = cfg or GridConfig()
+    axes = [grid_levels(k, cfg.g_lo, cfg.g_hi) for k in levels]
+    return np.array(list(itertools.product(*axes)), dtype=np.float64)
+
+
+class GridTuner:
+    """Exhaustive search of the largest log-spaced grid that fits the budget."""
+
+    name = "grid"
+
+    def __init__(self, config: GridConfig | None = None, levels: tuple[int, ...] | None = None):
+        self.config = config or GridConfig()
+        self.levels = levels
+
+    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+        t0 = time.perf_counter()
+        cfg = EnvConfig.from_env_kwargs(env_kwargs)
+        bsim = BudgetedSimulator(cfg, budget)
+        levels = self.levels or levels_for_budget(budget, cfg.horizon, self.config.max_levels)
+        pts = grid_points(levels, self.config)
+        if not bsim.can_afford(len(pts)):
+            raise BudgetExceeded(
+                f"grid of {len(pts)} points x {cfg.horizon} trials exceeds budget {budget}"
+            )
+        for start in range(0, len(pts), self.config.chunk):
+            bsim.run_batch(pts[start : start + self.config.chunk])
+        return result_from_budgeted(
+            self.name, seed, bsim, time.perf_counter() - t0,
+            extra={"levels": list(levels), "n_points": len(pts), "config": asdict(self.config)},
+        )  # fmt: skip

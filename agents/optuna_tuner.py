@@ -1,0 +1,134 @@
+"""Black-box tuning with Optuna: TPE and CMA-ES samplers, seeded, with RDB storage.
+
+Search space: the env's normalized action a in [-1, 1]^4 (the same space an
+absolute-mode RL agent acts in), mapped to gains by :class:`ilc_gym.gains.GainSpace`,
+so 0 is reachable and the spacing is logarithmic. Objective (maximized): the shared
+score, the episode return of a constant-gain run of ``horizon`` trials. Each Optuna
+trial costs ``horizon`` ILC trials, so a budget B allows B // horizon of them.
+
+Storage: by default an SQLite file ``<out_dir>/optuna.db`` (in memory without an
+``out_dir``); any SQLAlchemy URL (``postgresql://...``) lets several machines share
+one study. With ``resume=False`` (the default) an existing study of the same name
+is deleted first, so a rerun with the same seed gives the same numbers; workers
+sharing a study pass ``resume=True`` and stop once the study holds its share of
+the budget.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import (
+    BudgetedSimulator,
+    BudgetExceeded,
+    EnvConfig,
+    TuningResult,
+    result_from_budgeted,
+)
+from ilc_gym.gains import GAIN_NAMES, GainSpace
+
+__all__ = ["SAMPLERS", "OptunaTuner"]
+
+SAMPLERS = ("tpe", "cmaes")
+
+
+def _gain_space(cfg: EnvConfig) -> GainSpace:
+    kw = cfg.env_kwargs
+    return GainSpace(g_max=float(kw.get("g_max", 20.0)), decades=float(kw.get("decades", 3.0)))
+
+
+class OptunaTuner:
+    """Optuna study over the four gains.
+
+    Args:
+        sampler: ``"tpe"`` or ``"cmaes"``.
+        storage: SQLAlchemy URL; None -> SQLite under ``out_dir`` (or in memory).
+        out_dir: folder of the default SQLite file.
+        study_name: default ``"{method}__seed{seed}"``.
+        resume: join an existing study instead of starting it afresh.
+        n_startup_trials: random trials before TPE models the objective.
+    """
+
+    def __init__(
+        self,
+        sampler: str = "tpe",
+        *,
+        storage: str | None = None,
+        out_dir: str | Path | None = None,
+        study_name: str | None = None,
+        resume: bool = False,
+        n_startup_trials: int = 10,
+    ) -> None:
+        if sampler not in SAMPLERS:
+            raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
+        self.sampler = sampler
+        self.name = f"optuna-{sampler}"
+        self.storage = storage
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        self.study_name = study_name
+        self.resume = resume
+        self.n_startup_trials = int(n_startup_trials)
+
+    def _storage_url(self) -> str | None:
+        if self.storage is not None:
+            return self.storage
+        if self.out_dir is None:
+            return None
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        return f"sqlite:///{(self.out_dir / 'optuna.db').resolve()}"
+
+    def _make_sampler(self, seed: int) -> Any:
+        import optuna
+
+        if self.sampler == "tpe":
+            return optuna.samplers.TPESampler(seed=seed, n_startup_trials=self.n_startup_trials)
+        # x0 at the centre of the action space (gains ~0.61), sigma0 a third of its width
+        return optuna.samplers.CmaEsSampler(
+            seed=seed,
+            x0=dict.fromkeys(GAIN_NAMES, 0.0),
+            sigma0=0.6,
+            warn_independent_sampling=False,
+        )
+
+    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        logging.getLogger("optuna").setLevel(logging.WARNING)
+        t0 = time.perf_counter()
+        cfg = EnvConfig.from_env_kwargs(env_kwargs)
+        bsim = BudgetedSimulator(cfg, budget)
+        n_opt = budget // cfg.horizon
+        if n_opt < 1:
+            raise BudgetExceeded(f"{self.name}: budget {budget} < one run of {cfg.horizon} trials")
+        space = _gain_space(cfg)
+        storage = self._storage_url()
+        name = self.study_name or f"{self.name}__seed{seed}"
+        if storage is not None and not self.resume:
+            try:
+                optuna.delete_study(study_name=name, storage=storage)
+            except KeyError:
+                pass
+        study = optuna.create_study(
+            study_name=name, storage=storage, sampler=self._make_sampler(seed),
+            direction="maximize", load_if_exists=self.resume,
+        )  # fmt: skip
+
+        def objective(trial: optuna.Trial) -> float:
+            a = np.array([trial.suggest_float(n, -1.0, 1.0) for n in GAIN_NAMES])
+            _, entry = bsim.run(space.to_gains(a))
+            entry["optuna_trial"] = trial.number
+            return entry["score"]
+
+        # a shared study stops at its total; this process never exceeds its own budget
+        n_done = len(study.trials) if self.resume else 0
+        study.optimize(objective, n_trials=max(0, min(n_opt, n_opt - n_done)) or n_opt)
+        return result_from_budgeted(
+            self.name, seed, bsim, time.perf_counter() - t0,
+            extra={"storage": storage, "study_name": name, "n_optuna_trials": n_opt},
+        )  # fmt: skip
