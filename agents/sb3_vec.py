@@ -1,0 +1,130 @@
+"""An SB3 ``VecEnv`` over the batched ``TT3000ILC-v0``, so SB3 agents train on one kernel call.
+
+stable-baselines3 does not accept a Gymnasium ``VectorEnv``; this adapter speaks SB3's
+``VecEnv`` API (``reset() -> obs``, ``step -> (obs, rewards, dones, infos list)``,
+``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` at an
+episode end, automatic reset) on top of :class:`ilc_gym.vector_env.TT3000ILCVectorEnv`,
+whose same-step autoreset is exactly SB3's convention.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from ilc_gym.env import DEFAULT_BUDGET
+from ilc_gym.vector_env import TT3000ILCVectorEnv
+
+__all__ = ["SB3BatchedVecEnv", "make_sb3_vec_env"]
+
+_INFO_KEYS = ("e_max", "e_max_joint", "e_rms", "gains", "trial", "monotone", "diverged")
+
+
+def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """Sub-env ``i``'s entries of a Gymnasium vector info dict, as one plain dict."""
+    out: dict[str, Any] = {}
+    for key in _INFO_KEYS:
+        if key in info and info[f"_{key}"][i]:
+            v = info[key][i]
+            out[key] = v.copy() if isinstance(v, np.ndarray) else v.item()
+    return out
+
+
+class SB3BatchedVecEnv(VecEnv):
+    """SB3 view of a :class:`TT3000ILCVectorEnv` (which it owns and closes)."""
+
+    def __init__(self, venv: TT3000ILCVectorEnv) -> None:
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self.render_mode = venv.render_mode
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        # SB3 keeps one seed per env (set by .seed(s) as s + i); the vector env takes the list.
+        seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+        obs, _ = self.venv.reset(seed=seeds)
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_async() must be called before step_wait()")
+        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        self._actions = None
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = []
+        final = info.get("final_info", {})
+        for i in range(self.num_envs):
+            if dones[i]:
+                d = _row(final, i)
+                d["terminal_observation"] = info["final_obs"][i]
+                d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            else:
+                d = _row(info, i)
+                d["TimeLimit.truncated"] = False
+            infos.append(d)
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        frames = self.venv.render()
+        return [None] * self.num_envs if frames is None else list(frames)
+
+    # -- attribute plumbing: every sub-env shares the vector env's configuration ---------
+    def _n(self, indices: VecEnvIndices) -> int:
+        return len(self._get_indices(indices))
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self.venv, attr_name)] * self._n(indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if self._n(indices) != self.num_envs:
+            raise ValueError("set_attr on a subset of a batched env is not supported")
+        setattr(self.venv, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        raise NotImplementedError(
+            "env_method is not available on the batched env; use the vector env (.venv) directly"
+        )
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False] * self._n(indices)
+
+
+def make_sb3_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) -> SB3BatchedVecEnv:
+    """``num_envs`` batched ``TT3000ILC-v0`` runs as an SB3 ``VecEnv``.
+
+    ``env_kwargs`` are those of :class:`ilc_gym.env.TT3000ILCEnv`; ``seed`` seeds sub-env
+    i with ``seed + i`` at the first reset (only the ``"random"`` initial gains draw).
+    Episodes last ``budget`` trials (default 40).
+    """
+    env_kwargs.setdefault("budget", DEFAULT_BUDGET)
+    venv = TT3000ILCVectorEnv(num_envs=num_envs, **env_kwargs)
+    vec = SB3BatchedVecEnv(venv)
+    if seed is not None:
+        vec.seed(seed)
+    return vec
