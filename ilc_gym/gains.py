@@ -43,7 +43,13 @@ def validate_gains(gains: object, *, parameter: str = "gains") -> np.ndarray:
 
 def validate_schedule(schedule: object, n_trials: int, *, parameter: str = "gains") -> np.ndarray:
     """Gains for every trial: (4,) is broadcast, (n_trials, 4) is a per-trial schedule."""
-    g = np.asarray(schedule, dtype=np.float64) if not isinstance(schedule, np.ndarray) else schedule
+    try:
+        g = np.asarray(schedule, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{parameter} must be 4 numbers (Kp, Kv, Lp, Lv) or an (n_trials, 4) schedule, "
+            f"got {schedule!r}"
+        ) from None
     if g.ndim == 2:
         if g.shape != (n_trials, 4):
             raise ValueError(

@@ -1,0 +1,41 @@
+"""The compiled RK4 kernel against the independent scipy solve_ivp reference.
+
+Both solve the same ODE (feedforward interpolated linearly between grid samples) on
+the default grid (1001 points, h = 6.28 ms) and apply the same update law, so they
+differ by integration error only. Stated agreement on e_l^max, trials 0-1:
+- tanh friction (smooth): relative 5e-5 (measured <= 2.3e-5);
+- sign friction (discontinuous; RK4 loses its order at the velocity reversals):
+  relative 5e-3 (measured <= 3e-3).
+"""
+
+import numpy as np
+import pytest
+
+from ilc_gym import run_ilc
+
+TOLERANCE = {"tanh": 5e-5, "sign": 5e-3}
+
+
+@pytest.mark.parametrize("friction", ["tanh", "sign"])
+@pytest.mark.parametrize("gains", [(1, 8, 2, 8), (2, 0, 0, 0)])
+def test_kernel_agrees_with_scipy_reference(friction, gains):
+    ref = run_ilc(gains, 2, friction=friction, backend="scipy")
+    ker = run_ilc(gains, 2, friction=friction)
+    assert not ref.diverged and not ker.diverged
+    np.testing.assert_allclose(ker.e_max, ref.e_max, rtol=TOLERANCE[friction])
+    np.testing.assert_allclose(ker.e_max_joint, ref.e_max_joint, rtol=TOLERANCE[friction])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("friction", ["tanh", "sign"])
+@pytest.mark.parametrize("gains", [(0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 8, 0), (0.3, 4, 1, 2)])
+def test_kernel_agrees_with_scipy_reference_more_gains_and_trials(friction, gains):
+    ref = run_ilc(gains, 3, friction=friction, backend="scipy")
+    ker = run_ilc(gains, 3, friction=friction)
+    np.testing.assert_allclose(ker.e_max, ref.e_max, rtol=2 * TOLERANCE[friction])
+
+
+def test_reference_current_operator_reading_matches_kernel():
+    ref = run_ilc((1, 8, 2, 8), 2, operator="current", backend="scipy")
+    ker = run_ilc((1, 8, 2, 8), 2, operator="current")
+    np.testing.assert_allclose(ker.e_max, ref.e_max, rtol=TOLERANCE["tanh"])
