@@ -51,9 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     for ell in range(res.n_trials):
         j1, j2 = res.e_max_joint[ell]
         print(f"{ell:>4}  {res.e_max[ell]:>14.6e}  {j1:>11.4e}  {j2:>11.4e}")
-    verdict = "diverged at trial %d" % res.diverged_at if res.diverged else (
-        "monotone" if res.monotone else "not monotone"
-    )  # fmt: skip
+    if res.diverged:
+        verdict = f"diverged at trial {res.diverged_at}"
+    else:
+        verdict = "monotone" if res.monotone else "not monotone"
     print(f"peak e^max = {res.peak:.6e} rad; {verdict}")
     if ns.json:
         with open(ns.json, "w") as fh:
