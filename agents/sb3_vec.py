@@ -51,7 +51,12 @@ class SB3BatchedVecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         # SB3 keeps one seed per env (set by .seed(s) as s + i); the vector env takes the list.
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
-        obs, _ = self.venv.reset(seed=seeds)
+        options = None
+        if any(self._options):  # set_options(): per-env {"gains": ...} for the increment mode
+            if not all("gains" in o for o in self._options):
+                raise ValueError('options must give "gains" for every env (the only reset option)')
+            options = {"gains": np.stack([np.asarray(o["gains"]) for o in self._options])}
+        obs, _ = self.venv.reset(seed=seeds, options=options)
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
