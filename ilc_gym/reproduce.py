@@ -1,0 +1,437 @@
+"""Reproduce the paper's Figs. 4-7 and its numbers, and compare them side by side.
+
+``ilc-gym reproduce --out DIR`` (or ``experiments/reproduce_paper.py``) runs every
+gain ladder of section 4 for both Coulomb models, writes the PNGs, a
+``summary.json`` of every number the comparison table uses, and the report
+``paper_reproduction.md`` (rendered from that JSON). ``--check`` recomputes the
+numbers and compares them with a committed ``summary.json``, exiting non-zero on a
+mismatch, and checks that the committed report's table is the rendering of it.
+
+Only the public API is used: :class:`ilc_gym.ILCSimulator` (``run``/``run_batch``),
+:func:`ilc_gym.convergence_condition` and the Table 1 parameter sets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ilc_gym.model import convergence_condition
+from ilc_gym.params import TT3000_ESTIMATED, TT3000_STANDARD
+from ilc_gym.reproduce_report import (
+    FRICTIONS,
+    REPORT_TEMPLATE,
+    render_readings,
+    render_report,
+    render_table,
+)
+from ilc_gym.simulator import ILCSimulator
+
+__all__ = [
+    "FIGURES",
+    "MONO_ATOL",
+    "READINGS",
+    "check",
+    "compute",
+    "main",
+    "monotone",
+    "render_report",
+]
+
+#: Absolute tolerance [rad] of the "tolerant" monotonicity verdict: a rise
+#: e_{l+1} - e_l <= MONO_ATOL is ignored. 1e-6 rad is the paper's stated Runge-Kutta
+#: accuracy ("the accuracy of the Runge-Kutta method ... is 1.0e-6").
+MONO_ATOL = 1.0e-6
+#: Floor [rad] of the "floor" verdict: rises that end below it are ignored (1e-4 rad is
+#: far below any tracking spec and above every learned floor seen with tanh friction).
+MONO_FLOOR = 1.0e-4
+#: Relative tolerance of ``--check`` on floats (the kernel is deterministic, so any
+#: difference beyond rounding means the code or its inputs changed).
+CHECK_RTOL = 1.0e-6
+#: Denominator guard of ``--check`` on floats [rad].
+CHECK_ATOL = 1.0e-12
+
+#: figure -> (caption, gains of each curve, n_trials = last l + 1, index of the varied gain)
+FIGURES: dict[str, tuple[str, list[tuple[float, float, float, float]], int, int]] = {
+    "5b": ("Kp=Kv=Lp=Lv=0, l=0..20", [(0.0, 0.0, 0.0, 0.0)], 21, 0),
+    # The paper gives no iteration count for Fig. 6a; we use l = 0..20 like Fig. 5b.
+    "6a": (
+        "Kv=Lp=Lv=0, l=0..20 (count not stated)",
+        [(k, 0, 0, 0) for k in (0.3, 0.6, 0.9, 2)],
+        21,
+        0,
+    ),
+    # Fig. 6b as the text reads it (Kp fixed to 1) and as the caption reads it (Kp = 0).
+    "6b": ("Kp=1 (text), Lp=Lv=0, l=0..80", [(1, k, 0, 0) for k in (1, 2, 4, 8)], 81, 1),
+    "6b_kp0": ("Kp=0 (caption), Lp=Lv=0, l=0..80", [(0, k, 0, 0) for k in (1, 2, 4, 8)], 81, 1),
+    "7a": ("Kp=1, Kv=8, Lv=0, l=0..60", [(1, 8, k, 0) for k in (1, 2, 4, 8)], 61, 2),
+    "7b": ("Kp=1, Kv=8, Lp=2, l=0..40", [(1, 8, 2, k) for k in (1, 2, 4, 8)], 41, 3),
+}
+KP_SWEEP = np.round(np.arange(0.0, 3.0001, 0.05), 2)  # fine Kp sweep for argmin e_0 (Kv=0)
+TRIAL_5A = 20  # Fig. 5a "twentieth iteration": trial l = 20, the last of Fig. 5b
+
+_S, _E = TT3000_STANDARD, TT3000_ESTIMATED
+
+
+def _fc(p, k1: float, k2: float | None = None):
+    return dataclasses.replace(p, fc1=p.fc1 * k1, fc2=p.fc2 * (k1 if k2 is None else k2))
+
+
+#: Alternative readings: name -> (what it tests, ILCSimulator kwargs, error norm).
+#: ``norm`` is "l2" (max_t ||e||_2, the paper's definition) or "maxabs" (max_t max_i |e_i|).
+READINGS: dict[str, tuple[str, dict, str]] = {
+    "default": ("text-following reading (L = A_hat(q_l), eq. 10)", {}, "l2"),
+    "operator=current": ("L = A_hat(q_{l+1}), eq. (2) as printed", {"operator": "current"}, "l2"),
+    "swapped sets": (
+        "plant = estimated set, model = standard set",
+        {"plant": _E, "model": _S},
+        "l2",
+    ),
+    "max-abs norm": ("e^max = max_t max_i |e_i| instead of the 2-norm", {}, "maxabs"),
+    "fc2 := fc1": (
+        "Table 1 labels both Coulomb columns f_c1: use the first for both joints",
+        {
+            "plant": dataclasses.replace(_S, fc2=_S.fc1),
+            "model": dataclasses.replace(_E, fc2=_E.fc1),
+        },
+        "l2",
+    ),
+    "Coulomb not x1e-2": (
+        "the x10^-2 of Table 1 not applied to f_c (f_c1 = 6.46 Nm)",
+        {"plant": _fc(_S, 100.0), "model": _fc(_E, 100.0)},
+        "l2",
+    ),
+    "no Coulomb mismatch": (
+        "model f_c = plant f_c (Delta f = 0); inertia mismatch only",
+        {"model": dataclasses.replace(_E, fc1=_S.fc1, fc2=_S.fc2)},
+        "l2",
+    ),
+    "Coulomb x0.3": (
+        "both Coulomb sets scaled by 0.3 (sensitivity, not a reading)",
+        {"plant": _fc(_S, 0.3), "model": _fc(_E, 0.3)},
+        "l2",
+    ),
+    "eps=1e-3": ("tanh width 1e-3 rad/s (tanh rows only differ)", {"friction_eps": 1e-3}, "l2"),
+    "eps=1e-1": ("tanh width 1e-1 rad/s (tanh rows only differ)", {"friction_eps": 1e-1}, "l2"),
+    "n=501": ("grid of 501 points (h = 12.6 ms)", {"n_samples": 501}, "l2"),
+    "n=2000": ("grid of 2000 points (t = pi not on the grid)", {"n_samples": 2000}, "l2"),
+    "n=2001": ("grid of 2001 points (t = pi on the grid)", {"n_samples": 2001}, "l2"),
+}
+#: The readings ``--check`` recomputes (the others only in a full run).
+CHECK_READINGS = ("default", "swapped sets", "no Coulomb mismatch")
+#: Gains each reading is evaluated at: 5b, e_0(1, 8), the final gains, and the Lp ladder.
+_READING_GAINS = [(0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 2, 8)] + FIGURES["7a"][1]
+
+
+# -- verdicts --------------------------------------------------------------------------
+def monotone(e: np.ndarray, atol: float = 0.0) -> bool:
+    """True if e_{l+1} <= e_l + atol for every l (atol = 0: strictly non-increasing)."""
+    e = np.asarray(e, dtype=np.float64)
+    return bool(np.all(np.diff(e) <= atol))
+
+
+def monotone_above_floor(e: np.ndarray, floor: float = MONO_FLOOR) -> bool:
+    """True if every rise e_{l+1} > e_l ends at or below ``floor`` (e_{l+1} <= floor)."""
+    e = np.asarray(e, dtype=np.float64)
+    return bool(np.all((np.diff(e) <= 0.0) | (e[1:] <= floor)))
+
+
+def _curve_stats(e: np.ndarray, diverged: bool) -> dict:
+    d = np.diff(e)
+    return {
+        "e0": float(e[0]),
+        "e_last": float(e[-1]),
+        "peak": float(e.max()),
+        "argpeak": int(e.argmax()),
+        "peak_over_e0": float(e.max() / e[0]),
+        "mono_strict": monotone(e) and not diverged,
+        "mono_tol": monotone(e, MONO_ATOL) and not diverged,
+        "mono_floor": monotone_above_floor(e) and not diverged,
+        "n_rises": int(np.sum(d > 0.0)),
+        "n_rises_tol": int(np.sum(d > MONO_ATOL)),
+        "diverged": bool(diverged),
+    }
+
+
+# -- computation -----------------------------------------------------------------------
+def _progress(total: int, enabled: bool):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # tqdm is a dependency, but never let the bar break a run
+        return None
+    return tqdm(total=total, disable=not enabled, desc="reproduce", unit="job", file=sys.stderr)
+
+
+def compute(
+    frictions: tuple[str, ...] = FRICTIONS,
+    readings: tuple[str, ...] = tuple(READINGS),
+    *,
+    progress: bool = True,
+) -> tuple[dict, dict]:
+    """Run every ladder, the Kp sweep and the readings.
+
+    Returns ``(summary, curves)``: ``summary`` holds the JSON-able numbers of the
+    report; ``curves`` the arrays the figures plot (not saved to JSON).
+    """
+    z = np.linspace(-1.0, 1.0, 2001)
+    _, cond = convergence_condition(_S, _E, z)
+    summary: dict = {
+        "config": {
+            "n_samples": ILCSimulator().n_samples,
+            "friction_eps": ILCSimulator().plant.friction_eps,
+            "mono_atol": MONO_ATOL,
+            "mono_floor": MONO_FLOOR,
+            "kp_sweep": [float(k) for k in KP_SWEEP],
+        },
+        "fig4": {
+            "max": float(cond.max()),
+            "z_at_max": float(z[cond.argmax()]),
+            "min": float(cond.min()),
+            "z_at_min": float(z[cond.argmin()]),
+            "holds": bool(cond.max() < 1.0),
+        },
+        "frictions": {},
+        "readings": {},
+        "reading_descriptions": {k: READINGS[k][0] for k in readings},
+    }
+    curves: dict = {"fig4": (z, cond)}
+    jobs = len(frictions) * (len(FIGURES) + 2) + len(readings) * len(frictions)
+    bar = _progress(jobs, progress)
+
+    def step(what: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(what)
+            bar.update(1)
+
+    for fr in frictions:
+        sim = ILCSimulator(friction=fr)
+        out: dict = {"figures": {}}
+        for fig, (_, gains, n_trials, _) in FIGURES.items():
+            b = sim.run_batch(np.asarray(gains, dtype=np.float64), n_trials)
+            out["figures"][fig] = [
+                {"gains": list(map(float, g)), **_curve_stats(b.e_max[i], bool(b.diverged[i]))}
+                for i, g in enumerate(gains)
+            ]
+            curves[(fr, fig)] = b.e_max
+            step(f"{fr} fig {fig}")
+        out["e20_over_e0_5b"] = out["figures"]["5b"][0]["e_last"] / out["figures"]["5b"][0]["e0"]
+        sweep = np.zeros((KP_SWEEP.size, 4))
+        sweep[:, 0] = KP_SWEEP
+        e0 = sim.run_batch(sweep, 1).e_max[:, 0]
+        out["kp_sweep_e0"] = [float(v) for v in e0]
+        out["kp_sweep_argmin"] = float(KP_SWEEP[int(np.argmin(e0))])
+        out["kp_sweep_min"] = float(e0.min())
+        curves[(fr, "kp_sweep")] = e0
+        step(f"{fr} Kp sweep")
+        rec = sim.run(FIGURES["5b"][1][0], TRIAL_5A + 1, record=True)
+        curves[(fr, "5a")] = (sim.traj[::2, 0, :], sim.traj[::2, 1, :], rec.q[0], rec.q[TRIAL_5A])
+        step(f"{fr} fig 5a")
+        summary["frictions"][fr] = out
+    for name in readings:
+        _, kwargs, norm = READINGS[name]
+        summary["readings"][name] = {}
+        for fr in frictions:
+            sim = ILCSimulator(friction=fr, **kwargs)
+            b = sim.run_batch(np.asarray(_READING_GAINS, dtype=np.float64), 61)
+            e = b.e_max if norm == "l2" else b.e_max_joint.max(axis=-1)
+            s5 = _curve_stats(e[0, :21], bool(b.diverged[0]))
+            lp = [e[3 + i].max() / e[3 + i, 0] for i in range(4)]
+            summary["readings"][name][fr] = {
+                "e0_18": float(e[1, 0]),
+                "e0_5b": s5["e0"],
+                "e20_5b": s5["e_last"],
+                "peak_over_e0_5b": s5["peak_over_e0"],
+                "mono_5b": [s5["mono_strict"], s5["mono_tol"], s5["mono_floor"]],
+                "e40_1828": float(e[2, 40]),
+                "mono_tol_1828": monotone(e[2, :41], MONO_ATOL) and not bool(b.diverged[2]),
+                "lp_peak_over_e0": [float(v) for v in lp],
+            }
+            step(f"reading {name} {fr}")
+    if bar is not None:
+        bar.close()
+    return summary, curves
+
+
+# -- figures ---------------------------------------------------------------------------
+def plot_all(curves: dict, out: Path, frictions: tuple[str, ...]) -> list[Path]:
+    """Write the PNGs of Figs. 4-7 (one set per friction model); returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+
+    def save(fig, name: str) -> None:
+        p = out / name
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        paths.append(p)
+
+    z, cond = curves["fig4"]
+    fig, ax = plt.subplots(figsize=(5, 3.2), layout="constrained")
+    ax.plot(z, cond)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set(xlabel=r"$z=\cos q_2$", ylabel=r"$\|I-\hat A(z)A^{-1}(z)\|_2$", title="Fig. 4")
+    save(fig, "fig4_condition.png")
+    names = ("Kp", "Kv", "Lp", "Lv")
+    for fr in frictions:
+        qd, dqd, q0, q20 = curves[(fr, "5a")]
+        fig, axs = plt.subplots(1, 3, figsize=(11, 3.4), layout="constrained")
+        for q, lab, st in ((q0, "l = 0", "-"), (q20, f"l = {TRIAL_5A}", "-")):
+            axs[0].plot(q[:, 0], q[:, 1], st, label=lab)
+            axs[1].plot(q[:, 0], q[:, 2], st, label=lab)
+            axs[2].plot(q[:, 1], q[:, 3], st, label=lab)
+        axs[0].plot(qd[:, 0], qd[:, 1], "k--", label="desired")
+        axs[1].plot(qd[:, 0], dqd[:, 0], "k--", label="desired")
+        axs[2].plot(qd[:, 1], dqd[:, 1], "k--", label="desired")
+        axs[0].set(xlabel="q1 [rad]", ylabel="q2 [rad]", title="joint-space path")
+        axs[1].set(xlabel="q1 [rad]", ylabel="dq1 [rad/s]", title="phase plane, joint 1")
+        axs[2].set(xlabel="q2 [rad]", ylabel="dq2 [rad/s]", title="phase plane, joint 2")
+        axs[0].legend(fontsize=8)
+        fig.suptitle(f"Fig. 5a: gains (0,0,0,0), friction={fr}")
+        save(fig, f"fig5a_{fr}.png")
+        for fname, (caption, gains, n_trials, k) in FIGURES.items():
+            e = curves[(fr, fname)]
+            fig, ax = plt.subplots(figsize=(5, 3.4), layout="constrained")
+            ell = np.arange(n_trials)
+            for i, g in enumerate(gains):
+                ax.semilogy(ell, e[i], marker=".", ms=3, label=f"{names[k]}={g[k]:g}")
+            ax.set(xlabel="iteration l", ylabel=r"$e_l^{max}$ [rad]")
+            ax.set_title(f"Fig. {fname}: {caption}\nfriction={fr}", fontsize=9)
+            ax.grid(True, which="major", alpha=0.3)
+            ax.legend(fontsize=8)
+            save(fig, f"fig{fname}_{fr}.png")
+        fig, ax = plt.subplots(figsize=(5, 3.2), layout="constrained")
+        ax.plot(KP_SWEEP, curves[(fr, "kp_sweep")], marker=".")
+        ax.set(xlabel="Kp (Kv = Lp = Lv = 0)", ylabel=r"$e_0^{max}$ [rad]")
+        ax.set_title(f"e_0^max along a fine Kp sweep, friction={fr}", fontsize=9)
+        save(fig, f"kp_sweep_{fr}.png")
+    return paths
+
+
+# -- check -----------------------------------------------------------------------------
+def _compare(new: object, old: object, path: str, errors: list[str]) -> None:
+    if isinstance(new, dict):
+        for k, v in new.items():
+            if k not in old:
+                errors.append(f"{path}.{k}: missing in the committed summary")
+            else:
+                _compare(v, old[k], f"{path}.{k}", errors)
+    elif isinstance(new, list):
+        if len(new) != len(old):
+            errors.append(f"{path}: length {len(new)} != committed {len(old)}")
+        for i, (a, b) in enumerate(zip(new, old, strict=False)):
+            _compare(a, b, f"{path}[{i}]", errors)
+    elif isinstance(new, bool) or isinstance(old, bool):
+        if new != old:
+            errors.append(f"{path}: {new} != committed {old}")
+    elif isinstance(new, (int, float)):
+        if not math.isclose(new, old, rel_tol=CHECK_RTOL, abs_tol=CHECK_ATOL):
+            errors.append(f"{path}: {new!r} != committed {old!r} (rtol {CHECK_RTOL:g})")
+    elif new != old:
+        errors.append(f"{path}: {new!r} != committed {old!r}")
+
+
+def check(
+    summary_path: Path,
+    report_path: Path | None,
+    frictions: tuple[str, ...] = FRICTIONS,
+    readings: tuple[str, ...] = CHECK_READINGS,
+    *,
+    progress: bool = False,
+) -> list[str]:
+    """Recompute the table's numbers and compare with the committed ones.
+
+    Returns the list of mismatches (empty: the check passed). The report's tables
+    must equal the rendering of the committed ``summary.json``.
+    """
+    committed = json.loads(summary_path.read_text())
+    new, _ = compute(frictions, readings, progress=progress)
+    errors: list[str] = []
+    _compare(new["fig4"], committed["fig4"], "fig4", errors)
+    _compare(new["config"], committed["config"], "config", errors)
+    for fr in frictions:
+        _compare(new["frictions"][fr], committed["frictions"][fr], f"frictions.{fr}", errors)
+    for name in readings:
+        _compare(
+            new["reading_descriptions"][name], committed["reading_descriptions"][name],
+            f"reading_descriptions.{name}", errors,
+        )  # fmt: skip
+        for fr in frictions:
+            _compare(
+                new["readings"][name][fr], committed["readings"][name][fr],
+                f"readings.{name}.{fr}", errors,
+            )  # fmt: skip
+    if report_path is not None:
+        text = report_path.read_text()
+        if render_table(committed) not in text:
+            errors.append(f"{report_path}: comparison table is not the rendering of {summary_path}")
+        if render_readings(committed) not in text:
+            errors.append(f"{report_path}: readings table is not the rendering of {summary_path}")
+    return errors
+
+
+# -- CLI -------------------------------------------------------------------------------
+DEFAULT_OUT = Path("experiments/results/paper")
+DEFAULT_REPORT = Path("experiments/results/paper_reproduction.md")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ilc-gym reproduce``: figures, summary.json and report; or ``--check``."""
+    p = argparse.ArgumentParser(
+        prog="ilc-gym reproduce",
+        description="Reproduce the paper's Figs. 4-7 and numbers (both friction models) and "
+        "write the side-by-side report.",
+    )
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder of PNGs and summary.json")
+    p.add_argument("--report", type=Path, default=DEFAULT_REPORT, help="markdown report path")
+    p.add_argument("--friction", choices=("sign", "tanh", "both"), default="both")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
+    p.add_argument("--no-readings", action="store_true", help="skip the alternative readings")
+    p.add_argument(
+        "--check", action="store_true",
+        help="recompute the table numbers and compare with OUT/summary.json and the report "
+        "(readings: a subset); exit 1 on a mismatch",
+    )  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    a = p.parse_args(argv)
+    frictions = FRICTIONS if a.friction == "both" else (a.friction,)
+    progress = not a.quiet
+    t0 = time.perf_counter()
+    if a.check:
+        report = a.report if a.report.exists() else None
+        errors = check(a.out / "summary.json", report, frictions, progress=progress)
+        for e in errors:
+            print("MISMATCH", e)
+        dt = time.perf_counter() - t0
+        print(f"check {'FAILED' if errors else 'passed'}: {len(errors)} mismatches ({dt:.1f} s)")
+        return 1 if errors else 0
+    readings = () if a.no_readings else tuple(READINGS)
+    summary, curves = compute(frictions, readings, progress=progress)
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    if not a.no_plots:
+        plot_all(curves, a.out, frictions)
+    if frictions == FRICTIONS and readings:
+        a.report.parent.mkdir(parents=True, exist_ok=True)
+        a.report.write_text(render_report(summary, REPORT_TEMPLATE))
+        print(f"report: {a.report}")
+    else:
+        print("report not written (needs --friction both and the readings)")
+    print(render_table(summary) if frictions == FRICTIONS else json.dumps(summary["fig4"]))
+    print(f"outputs in {a.out} ({time.perf_counter() - t0:.1f} s, {os.cpu_count()} cpus)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
