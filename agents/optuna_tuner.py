@@ -87,13 +87,8 @@ class OptunaTuner:
 
         if self.sampler == "tpe":
             return optuna.samplers.TPESampler(seed=seed, n_startup_trials=self.n_startup_trials)
-        # x0 at the centre of the action space (gains ~0.61), sigma0 a third of its width
-        return optuna.samplers.CmaEsSampler(
-            seed=seed,
-            x0=dict.fromkeys(GAIN_NAMES, 0.0),
-            sigma0=0.6,
-            warn_independent_sampling=False,
-        )
+        # optuna's default start: the centre of the space (a = 0, gains ~0.61), sigma = range / 6
+        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
 
     def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
         import optuna

@@ -1,0 +1,16 @@
+# TD3 on TT3000ILC-v0 (rl-zoo style). Budget = env steps = ILC trials.
+TT3000ILC-v0:
+  n_timesteps: 50000
+  policy: MlpPolicy
+  n_envs: 8
+  learning_rate: 1.0e-3
+  buffer_size: 100000
+  learning_starts: 400   # clamped to half the budget
+  batch_size: 256
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 2
+  noise_type: normal     # Gaussian action noise on the normalized action
+  noise_std: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]

@@ -1,0 +1,203 @@
+"""stable-baselines3 PPO, SAC and TD3 as tuners, in both action modes.
+
+Hyperparameters live in ``agents/hyperparams/<algo>.yml``, one entry per env id
+(rl-zoo style: ``n_timesteps``, ``policy``, ``n_envs``, ``policy_kwargs``, the
+algorithm's own keys, and ``noise_type``/``noise_std`` for TD3). Training runs on the
+batched kernel through :func:`agents.sb3_vec.make_sb3_vec_env`. The budget is env
+steps = ILC trials: ``total_timesteps`` is capped at the budget and a callback stops
+collection before a vector step would overspend it (PPO's ``n_steps`` and the
+off-policy ``learning_starts`` are shrunk so that small budgets still learn).
+
+The result's gains are the schedule the trained policy applies in one deterministic
+episode on a separate evaluation env (``reset(seed=eval_seed)``); as for every
+method, that evaluation is not charged. Logs: SB3's CSV logger (plus TensorBoard if
+installed and asked for) under ``out_dir/logs``; the model is saved as
+``out_dir/model.zip`` and loads with :func:`load_model`.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+
+from agents.base import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
+from agents.evaluate import rollout_policy
+from agents.sb3_vec import make_sb3_vec_env
+
+__all__ = ["ACTION_MODES", "ALGOS", "BudgetCallback", "RLTuner", "load_hyperparams", "load_model"]
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
+ACTION_MODES = ("absolute", "increment")
+
+
+def load_hyperparams(algo: str, env_id: str = ENV_ID, path: str | Path | None = None) -> dict:
+    """The hyperparameters of ``algo`` for ``env_id`` from its YAML file."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    if path is None:
+        text = resources.files("agents").joinpath("hyperparams", f"{algo}.yml").read_text()
+    else:
+        text = Path(path).read_text()
+    table = yaml.safe_load(text)
+    if env_id not in table:
+        raise ValueError(f"env_id {env_id!r} not in the {algo} hyperparameters ({sorted(table)})")
+    return dict(table[env_id])
+
+
+class BudgetCallback(BaseCallback):
+    """Stops training before the next vector step would pass ``budget`` env steps, and
+    logs every finished training episode (its return and cumulative steps)."""
+
+    def __init__(self, budget: int) -> None:
+        super().__init__()
+        self.budget = int(budget)
+        self.episodes: list[dict[str, Any]] = []
+        self._ret: np.ndarray | None = None
+
+    def _on_step(self) -> bool:
+        rewards = np.asarray(self.locals["rewards"], dtype=np.float64)
+        dones = np.asarray(self.locals["dones"], dtype=bool)
+        if self._ret is None:
+            self._ret = np.zeros_like(rewards)
+        self._ret += rewards
+        for i in np.flatnonzero(dones):
+            info = self.locals["infos"][i]
+            self.episodes.append(
+                {
+                    "trials_spent": int(self.num_timesteps),
+                    "score": float(self._ret[i]),
+                    "final": float(info.get("e_max", np.nan)),
+                    "gains": np.asarray(info.get("gains", np.full(4, np.nan))).tolist(),
+                }
+            )
+            self._ret[i] = 0.0
+        return self.num_timesteps + self.training_env.num_envs <= self.budget
+
+
+def _build_kwargs(algo: str, hp: dict, n_timesteps: int, n_envs: int) -> dict:
+    """Algorithm kwargs from the YAML entry, shrunk to fit ``n_timesteps``."""
+    kw = dict(hp)
+    noise_type = kw.pop("noise_type", None)
+    noise_std = float(kw.pop("noise_std", 0.1))
+    kw.pop("normalize", None)
+    if algo == "ppo":
+        n_steps = max(2, min(int(kw.get("n_steps", 2048)), n_timesteps // n_envs))
+        kw["n_steps"] = n_steps
+        kw["batch_size"] = max(2, min(int(kw.get("batch_size", 64)), n_steps * n_envs))
+    else:
+        kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), n_timesteps // 2)
+        kw["batch_size"] = min(int(kw.get("batch_size", 256)), max(8, n_timesteps // 2))
+    if noise_type == "normal":
+        kw["action_noise"] = NormalActionNoise(np.zeros(4), noise_std * np.ones(4))
+    elif noise_type is not None:
+        raise ValueError(f"noise_type must be 'normal' or absent, got {noise_type!r}")
+    return kw
+
+
+def load_model(path: str | Path, algo: str) -> BaseAlgorithm:
+    """Load a saved model (``.zip``) of ``algo`` on the CPU."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    return ALGOS[algo].load(str(path), device="cpu")
+
+
+class RLTuner:
+    """An SB3 agent trained within the trial budget; result = its deterministic schedule.
+
+    Args:
+        algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
+        action_mode: the env's ``"absolute"`` or ``"increment"`` mode.
+        hyperparams: overrides of the YAML entry (e.g. ``{"policy_kwargs": {"net_arch": [16]}}``).
+        out_dir: where logs and ``model.zip`` go (nothing is written without it).
+        tensorboard: also log to TensorBoard (needs the ``tensorboard`` package).
+        eval_seed: reset seed of the separate evaluation env.
+    """
+
+    def __init__(
+        self,
+        algo: str = "ppo",
+        action_mode: str = "absolute",
+        *,
+        hyperparams: dict[str, Any] | None = None,
+        out_dir: str | Path | None = None,
+        tensorboard: bool = False,
+        eval_seed: int = 0,
+        verbose: int = 0,
+    ) -> None:
+        if algo not in ALGOS:
+            raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        if tensorboard and importlib.util.find_spec("tensorboard") is None:
+            raise ValueError("tensorboard=True needs the tensorboard package")
+        self.algo = algo
+        self.action_mode = action_mode
+        self.name = algo if action_mode == "absolute" else f"{algo}-inc"
+        self.overrides = dict(hyperparams or {})
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        self.tensorboard = tensorboard
+        self.eval_seed = int(eval_seed)
+        self.verbose = int(verbose)
+        self.model: BaseAlgorithm | None = None
+
+    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+        t0 = time.perf_counter()
+        env_kwargs = {**dict(env_kwargs or {}), "action_mode": self.action_mode}
+        cfg = EnvConfig.from_env_kwargs(env_kwargs)
+        # deep copy: SB3 writes into policy_kwargs (e.g. SAC adds use_sde)
+        hp = copy.deepcopy({**load_hyperparams(self.algo), **self.overrides})
+        policy = hp.pop("policy", "MlpPolicy")
+        n_timesteps = min(int(hp.pop("n_timesteps")), int(budget))
+        n_envs = min(int(hp.pop("n_envs", 8)), n_timesteps)
+        if n_envs < 1:
+            raise BudgetExceeded(f"{self.name}: budget {budget} allows no env step")
+        kw = _build_kwargs(self.algo, hp, n_timesteps, n_envs)
+        vec = make_sb3_vec_env(n_envs, seed=seed, **env_kwargs)
+        model = ALGOS[self.algo](policy, vec, seed=seed, device="cpu", verbose=self.verbose, **kw)
+        if self.out_dir is not None:
+            formats = ["csv"] + (["tensorboard"] if self.tensorboard else [])
+            model.set_logger(configure(str(self.out_dir / "logs"), formats))
+        cb = BudgetCallback(budget)
+        try:
+            model.learn(total_timesteps=n_timesteps, callback=cb)
+        finally:
+            vec.close()
+        spent = int(model.num_timesteps)
+        if spent > budget:  # the callback makes this unreachable; keep the guard loud
+            raise BudgetExceeded(f"{self.name} spent {spent} > budget {budget}")
+        self.model = model
+        extra: dict[str, Any] = {
+            "algo": self.algo,
+            "action_mode": self.action_mode,
+            "n_envs": n_envs,
+            "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
+        }
+        if self.out_dir is not None:
+            model.save(self.out_dir / "model.zip")
+            extra["model_path"] = str(self.out_dir / "model.zip")
+        e, schedule, div = rollout_policy(model, cfg.env_kwargs, self.eval_seed)
+        log = [{**ep, "method": self.name} for ep in cb.episodes]
+        return TuningResult(
+            method=self.name,
+            seed=int(seed),
+            gains=schedule,
+            e_max=e,
+            diverged_at=div,
+            trials_spent=spent,
+            budget=int(budget),
+            wall_time=time.perf_counter() - t0,
+            log=log,
+            extra=extra,
+        )

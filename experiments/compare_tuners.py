@@ -1,0 +1,13 @@
+"""Compare every tuning policy on TT3000ILC-v0 (thin wrapper of ``ilc-gym compare``).
+
+python experiments/compare_tuners.py --quick --out runs/compare_quick
+"""
+
+from __future__ import annotations
+
+import sys
+
+from agents.compare import main
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
