@@ -143,10 +143,14 @@ class EnvCore:
         return self.initial_coords.copy()
 
     def next_coords(self, coords: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """Gain coordinates of the coming trial; ``action`` is validated (float64, (4,))."""
-        a = np.clip(action, -1.0, 1.0)
+        """Gain coordinates of the coming trial from a validated (finite) float64 action.
+
+        Works row-wise on (4,) or (N, 4): every operation is elementwise and correctly
+        rounded, so a batch gives the same bits as its rows one by one.
+        """
+        a = np.maximum(np.minimum(action, 1.0), -1.0)  # clip; faster than np.clip
         if self.increment:
-            return np.clip(coords + self.increment_scale * a, -1.0, 1.0)
+            return np.maximum(np.minimum(coords + self.increment_scale * a, 1.0), -1.0)
         return a
 
     def score(

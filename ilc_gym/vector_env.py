@@ -167,12 +167,10 @@ class TT3000ILCVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({nb}, 4), got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (no NaN or inf)")
-        space = core.space
-        for i in range(nb):
-            # row by row, exactly as the single env, so the numbers match bit for bit
-            c = core.next_coords(self._coords[i], a[i])
-            self._coords[i] = c
-            self._gains[i] = space.to_gains(c)
+        # elementwise on the whole batch: the same bits as the single env row by row
+        # (tests/test_vector_env.py checks it, including GainSpace's expm1)
+        self._coords = core.next_coords(self._coords, a)
+        self._gains = core.space.to_gains(self._coords)
         sim = core.sim
         kernel.trial_batch(
             self._pt,
@@ -239,6 +237,11 @@ class TT3000ILCVectorEnv(VectorEnv):
             "diverged": terminated.copy(),
         }
         info: dict[str, Any] = {}
+        if not done.any():  # the common case: every sub-env carries on
+            for key in _INFO_KEYS:
+                info[key] = values[key]
+                info[f"_{key}"] = np.ones(self.num_envs, dtype=np.bool_)
+            return info
         live = ~done
         if live.any():
             for key in _INFO_KEYS:
@@ -246,15 +249,14 @@ class TT3000ILCVectorEnv(VectorEnv):
                 v[done] = 0
                 info[key] = v
                 info[f"_{key}"] = live.copy()
-        if done.any():
-            final: dict[str, Any] = {}
-            for key in _INFO_KEYS:
-                v = values[key]
-                v[live] = 0
-                final[key] = v
-                final[f"_{key}"] = done.copy()
-            info["final_info"] = final
-            info["_final_info"] = done.copy()
+        final: dict[str, Any] = {}
+        for key in _INFO_KEYS:
+            v = values[key]
+            v[live] = 0
+            final[key] = v
+            final[f"_{key}"] = done.copy()
+        info["final_info"] = final
+        info["_final_info"] = done.copy()
         return info
 
     # -- rendering and closing ---------------------------------------------------------
