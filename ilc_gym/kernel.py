@@ -6,8 +6,9 @@ Everything here works on flat float64 arrays so that it can be compiled, cached 
 run in parallel over independent runs; :mod:`ilc_gym.simulator` is the friendly
 layer on top.
 
-Parameter vectors (length 11) are laid out as ``ArmParams.as_array()`` followed by
-the friction code (0 = sign, 1 = tanh) and the tanh width, see
+Parameter vectors (length 12) are laid out as ``ArmParams.as_array()`` followed by
+the friction code (0 = sign, 1 = tanh), the tanh width and the Coulomb argument
+(0 = velocity as in eq. 7, 1 = position as eq. 10 literally reads), see
 :meth:`ilc_gym.model.Planar2LinkModel.kernel_params`.
 
 Trajectory arrays have shape (2 n - 1, 3, 2): the desired (q, dq, ddq) on the RK4
@@ -51,8 +52,14 @@ def _terms(p, q1, q2, v1, v2, c2, s2):
     chi = p[2]
     a11 = p[0] + 2.0 * beta * c2
     a12 = chi + beta * c2
-    n1 = -beta * s2 * (2.0 * v1 * v2 + v2 * v2) + p[3] * v1 + _coulomb(p[5], v1, p[9], p[10])
-    n2 = beta * v1 * v1 * s2 + p[4] * v2 + _coulomb(p[6], v2, p[9], p[10])
+    if p[11] == 0.0:
+        f1 = _coulomb(p[5], v1, p[9], p[10])
+        f2 = _coulomb(p[6], v2, p[9], p[10])
+    else:  # eq. (10) read literally: f(q1, q2, fc1, fc2)
+        f1 = _coulomb(p[5], q1, p[9], p[10])
+        f2 = _coulomb(p[6], q2, p[9], p[10])
+    n1 = -beta * s2 * (2.0 * v1 * v2 + v2 * v2) + p[3] * v1 + f1
+    n2 = beta * v1 * v1 * s2 + p[4] * v2 + f2
     if p[7] != 0.0 or p[8] != 0.0:
         c12 = math.cos(q1 + q2)
         n1 += p[7] * math.cos(q1) + p[8] * c12
@@ -87,7 +94,7 @@ def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_ne
     """One ILC trial: integrate eq. (10), then form the next feedforward, eq. (2).
 
     Args:
-        pt, pe: plant and model parameter vectors (11,).
+        pt, pe: plant and model parameter vectors (12,).
         traj: desired (q, dq, ddq) on the half-grid, (2n - 1, 3, 2).
         h: grid step [s].
         x0: initial state (q1, q2, dq1, dq2).
@@ -231,7 +238,7 @@ def run_single(pt, pe, traj, h, x0, u0, schedule, current_operator, bound, e_out
 def run_batch(pt, pe, traj, h, x0, u0, schedules, current_operator, bound, e_out, diverged_at):
     """``B`` independent learning runs in parallel (``schedules``: (B, n_trials, 4)).
 
-    ``pt``/``pe`` are (B, 11) so that every run may have its own plant and model;
+    ``pt``/``pe`` are (B, 12) so that every run may have its own plant and model;
     ``e_out`` is (B, n_trials, 4) and ``diverged_at`` (B,) int64.
     """
     nb = schedules.shape[0]

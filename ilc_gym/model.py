@@ -17,6 +17,7 @@ import numpy as np
 from ilc_gym.params import ArmParams, get_params
 
 __all__ = [
+    "COULOMB_ARGUMENTS",
     "FRICTION_MODELS",
     "ManipulatorModel",
     "Planar2LinkModel",
@@ -28,9 +29,14 @@ __all__ = [
 #: ``tanh(dq / friction_eps)``.
 FRICTION_MODELS = ("sign", "tanh")
 _FRICTION_CODE = {"sign": 0.0, "tanh": 1.0}
+#: What the Coulomb term's sign is taken of: the joint velocity (eq. 7, the default) or,
+#: as eq. (10)'s definition of Delta f = f(q1, q2, fc1, fc2) - f_hat(q1, q2, ...) reads
+#: literally, the joint position (an alternative reading, see the reproduction report).
+COULOMB_ARGUMENTS = ("velocity", "position")
 
-#: Length of :meth:`Planar2LinkModel.kernel_params`: 9 parameters, friction code, eps.
-N_KERNEL_PARAMS = 11
+#: Length of :meth:`Planar2LinkModel.kernel_params`: 9 parameters, friction code, eps,
+#: Coulomb argument code.
+N_KERNEL_PARAMS = 12
 
 
 @runtime_checkable
@@ -66,11 +72,14 @@ class Planar2LinkModel:
         params: the lumped parameters.
         friction: ``"sign"`` (the paper's eq. 7, sign(0) = 0) or ``"tanh"``.
         friction_eps: width [rad/s] of the ``tanh`` model; unused for ``"sign"``.
+        coulomb_argument: ``"velocity"`` (eq. 7) or ``"position"`` (eq. 10 read
+            literally: f(q1, q2, fc1, fc2)).
     """
 
     params: ArmParams
     friction: str = "sign"
     friction_eps: float = 1e-2  # [rad/s]
+    coulomb_argument: str = "velocity"
     n_dof: int = 2
 
     def __post_init__(self) -> None:
@@ -80,6 +89,11 @@ class Planar2LinkModel:
             raise ValueError(f"friction_eps must be a number > 0, got {self.friction_eps!r}")
         if not math.isfinite(self.friction_eps):
             raise ValueError(f"friction_eps must be finite, got {self.friction_eps!r}")
+        if self.coulomb_argument not in COULOMB_ARGUMENTS:
+            raise ValueError(
+                f"coulomb_argument must be one of {COULOMB_ARGUMENTS}, "
+                f"got {self.coulomb_argument!r}"
+            )
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Eq. (8): symmetric positive-definite inertia matrix A(q)."""
@@ -116,14 +130,19 @@ class Planar2LinkModel:
 
     def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Everything but the inertial term: b + D dq + g + f."""
-        return self.coriolis(q, dq) + self.viscous(dq) + self.gravity(q) + self.coulomb(dq)
+        fc_arg = q if self.coulomb_argument == "position" else dq
+        return self.coriolis(q, dq) + self.viscous(dq) + self.gravity(q) + self.coulomb(fc_arg)
 
     def kernel_params(self) -> np.ndarray:
         """Flat float64 vector read by the compiled kernel."""
         return np.concatenate(
             [
                 self.params.as_array(),
-                [_FRICTION_CODE[self.friction], float(self.friction_eps)],
+                [
+                    _FRICTION_CODE[self.friction],
+                    float(self.friction_eps),
+                    float(self.coulomb_argument == "position"),
+                ],
             ]
         )
 
@@ -132,11 +151,14 @@ def make_model(
     params: str | ArmParams | dict,
     friction: str = "sign",
     friction_eps: float = 1e-2,
+    coulomb_argument: str = "velocity",
     *,
     parameter: str = "params",
 ) -> Planar2LinkModel:
     """Build a :class:`Planar2LinkModel` from a parameter-set name, object or dict."""
-    return Planar2LinkModel(get_params(params, parameter=parameter), friction, friction_eps)
+    return Planar2LinkModel(
+        get_params(params, parameter=parameter), friction, friction_eps, coulomb_argument
+    )
 
 
 def convergence_condition(

@@ -124,6 +124,8 @@ class ILCSimulator:
         operator: ``"previous"`` (L = A_hat(q_l), eq. 10) or ``"current"``
             (L = A_hat(q_{l+1}), eq. 2 as printed).
         divergence_bound: [rad] ||e(t)||_2 above which a trial counts as diverged.
+        coulomb_argument: ``"velocity"`` (eq. 7, the default) or ``"position"``
+            (eq. 10's Delta f = f(q1, q2, ...) read literally), for plant and model.
     """
 
     def __init__(
@@ -137,6 +139,7 @@ class ILCSimulator:
         n_samples: int = DEFAULT_N_SAMPLES,
         operator: str = "previous",
         divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
+        coulomb_argument: str = "velocity",
     ) -> None:
         if friction not in FRICTION_MODELS:
             raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
@@ -147,8 +150,12 @@ class ILCSimulator:
             math.isfinite(divergence_bound)
         ):
             raise ValueError(f"divergence_bound must be finite and > 0, got {divergence_bound!r}")
-        self.plant: Planar2LinkModel = make_model(plant, friction, friction_eps, parameter="plant")
-        self.model: Planar2LinkModel = make_model(model, friction, friction_eps, parameter="model")
+        self.plant: Planar2LinkModel = make_model(
+            plant, friction, friction_eps, coulomb_argument, parameter="plant"
+        )
+        self.model: Planar2LinkModel = make_model(
+            model, friction, friction_eps, coulomb_argument, parameter="model"
+        )
         self.trajectory = get_trajectory(trajectory)
         self.operator = operator
         self.divergence_bound = float(divergence_bound)
@@ -212,7 +219,7 @@ class ILCSimulator:
         """B independent runs in parallel on all cores.
 
         ``gains`` is (B, 4) constant gains or (B, n_trials, 4) schedules.
-        ``plants``/``models`` optionally give per-run kernel parameter vectors (B, 11).
+        ``plants``/``models`` optionally give per-run kernel parameter vectors (B, 12).
         """
         n_trials = _check_int(n_trials, "n_trials", 1)
         g = np.asarray(gains, dtype=np.float64)
@@ -296,6 +303,7 @@ def run_ilc(
     n_samples: int = DEFAULT_N_SAMPLES,
     operator: str = "previous",
     divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
+    coulomb_argument: str = "velocity",
     record: bool = False,
     backend: str = "numba",
 ) -> ILCResult:
@@ -319,7 +327,7 @@ def run_ilc(
     sim = ILCSimulator(
         friction=friction, friction_eps=friction_eps, plant=plant, model=model,
         trajectory=trajectory, n_samples=n_samples, operator=operator,
-        divergence_bound=divergence_bound,
+        divergence_bound=divergence_bound, coulomb_argument=coulomb_argument,
     )  # fmt: skip
     if backend == "numba":
         return sim.run(gains, n_trials, record=record)

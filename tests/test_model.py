@@ -63,9 +63,9 @@ def test_vertical_arm_gravity_matches_hand_computed_value():
 
 def test_kernel_param_vector_layout():
     p = Planar2LinkModel(TT3000_ESTIMATED, friction="tanh", friction_eps=0.05).kernel_params()
-    assert p.shape == (11,)
+    assert p.shape == (12,)
     np.testing.assert_array_equal(p[:3], [0.65553, 0.14718, 0.18478])
-    assert p[9] == 1.0 and p[10] == 0.05
+    assert p[9] == 1.0 and p[10] == 0.05 and p[11] == 0.0
 
 
 def test_convergence_condition_stays_below_one_over_z():

@@ -124,3 +124,12 @@ def test_current_operator_reading_differs_but_converges():
     assert prev.e_max[0] == cur.e_max[0]  # trial 0 has no learning term yet
     assert prev.e_max[1] != cur.e_max[1]
     assert cur.e_max[-1] < 1e-4
+
+
+def test_position_coulomb_reading_is_an_option_and_differs():
+    # eq. (10) literally writes Delta f = f(q1, q2, fc1, fc2): sign of the joint *position*
+    vel = run_ilc((0, 0, 0, 0), 3, friction="sign")
+    pos = run_ilc((0, 0, 0, 0), 3, friction="sign", coulomb_argument="position")
+    assert abs(pos.e_max[0] - vel.e_max[0]) > 1e-2
+    with pytest.raises(ValueError, match="coulomb_argument"):
+        run_ilc((0, 0, 0, 0), 1, coulomb_argument="acceleration")
