@@ -90,6 +90,7 @@ class EnvCore:
         n_samples: int = DEFAULT_N_SAMPLES,
         operator: str = "previous",
         divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
+        coulomb_argument: str = "velocity",
         w_mono: float = 1.0,
         e_floor: float = 1e-6,
         rise_cap: float = 10.0,
@@ -109,7 +110,7 @@ class EnvCore:
         self.sim = ILCSimulator(
             friction=friction, friction_eps=friction_eps, plant=plant, model=model,
             trajectory=trajectory, n_samples=n_samples, operator=operator,
-            divergence_bound=divergence_bound,
+            divergence_bound=divergence_bound, coulomb_argument=coulomb_argument,
         )  # fmt: skip
         self.reward_cfg = RewardConfig(
             e_floor=e_floor, w_mono=w_mono, rise_cap=rise_cap,
@@ -280,6 +281,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     (0.01 rad/s), ``plant`` ("standard") and ``model`` ("estimated") parameter-set
     names or dicts, ``trajectory`` ("paper_eq9" | "point_to_point"), ``n_samples``
     (1001), ``operator`` ("previous" | "current"), ``divergence_bound`` (1e3 rad),
+    ``coulomb_argument`` ("velocity" | "position", see :class:`ilc_gym.ILCSimulator`),
     ``w_mono`` (1), ``e_floor`` (1e-6 rad), ``rise_cap`` (10), ``increment_scale``
     (0.1), ``initial_gains`` (None | [Kp, Kv, Lp, Lv] | "random"), ``g_max`` (20),
     ``decades`` (3), ``render_mode`` (None | "rgb_array": e_l^max against trial on

@@ -122,3 +122,17 @@ def test_vector_render_gives_one_frame_per_sub_env():
     venv.step(np.zeros((2, 4)))
     frames = venv.render()
     assert len(frames) == 2 and frames[0].dtype == np.uint8 and frames[0].shape[2] == 3
+
+
+def test_batched_gain_mapping_gives_the_rows_bits():
+    # The vector env maps all N actions at once; the single env one row at a time.
+    # np.expm1 may run SIMD code, so check that a batch and its rows agree exactly.
+    core = TT3000ILCVectorEnv(num_envs=1, action_mode="increment").core
+    rng = np.random.default_rng(1)
+    coords = rng.uniform(-1, 1, (257, 4))
+    actions = rng.uniform(-3, 3, (257, 4))
+    nxt = core.next_coords(coords, actions)
+    gains = core.space.to_gains(nxt)
+    for i in range(257):
+        np.testing.assert_array_equal(core.next_coords(coords[i], actions[i]), nxt[i])
+        np.testing.assert_array_equal(core.space.to_gains(nxt[i]), gains[i])
