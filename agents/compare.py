@@ -84,7 +84,8 @@ def run_comparison(
 
 def _fmt(values: list[float], fmt: str = ".3g") -> str:
     a = np.asarray(values, dtype=float)
-    return f"{a.mean():{fmt}} ± {a.std():{fmt}}"
+    std = a.std() if np.ptp(a) > 0 else 0.0  # identical values: exactly 0, not round-off
+    return f"{a.mean():{fmt}} ± {std:{fmt}}"
 
 
 def _final_gains(ev: dict[str, Any]) -> np.ndarray:

@@ -95,7 +95,11 @@ def _build_kwargs(algo: str, hp: dict, n_timesteps: int, n_envs: int) -> dict:
     if algo == "ppo":
         n_steps = max(2, min(int(kw.get("n_steps", 2048)), n_timesteps // n_envs))
         kw["n_steps"] = n_steps
-        kw["batch_size"] = max(2, min(int(kw.get("batch_size", 64)), n_steps * n_envs))
+        rollout = n_steps * n_envs
+        batch = max(2, min(int(kw.get("batch_size", 64)), rollout))
+        while rollout % batch:  # SB3 wants minibatches that tile the rollout
+            batch -= 1
+        kw["batch_size"] = batch
     else:
         kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), n_timesteps // 2)
         kw["batch_size"] = min(int(kw.get("batch_size", 256)), max(8, n_timesteps // 2))
