@@ -77,6 +77,9 @@ def run_comparison(
             rl_overrides=rl_overrides,
         )  # fmt: skip
         res.method = method
+        for key in ("storage", "model_path"):  # paths relative to --out: results stay comparable
+            if isinstance(res.extra.get(key), str):
+                res.extra[key] = res.extra[key].replace(str(out.resolve()), "<out>")
         ev = evaluate(res, {k: v for k, v in env_kwargs.items() if k != "action_mode"})
         rows.append({"method": method, "seed": seed, "result": res, "eval": ev})
     return rows
