@@ -10,7 +10,6 @@ below, so both give the same numbers bit for bit.
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -59,8 +58,7 @@ def gains_to_action(gains: object, gain_space: GainSpace | None = None) -> np.nd
     return (GainSpace() if gain_space is None else gain_space).to_action(gains)
 
 
-def _log_e(e: float) -> float:
-    return min(LOG_E_HIGH, max(LOG_E_LOW, math.log10(e))) if e > 0.0 else LOG_E_LOW
+_E_LOW = 10.0**LOG_E_LOW  # [rad]
 
 
 def _check_positive_int(value: object, name: str) -> int:
@@ -162,28 +160,37 @@ class EnvCore:
         reward = trial_reward(e, e_prev, diverged, self.reward_cfg, remaining)
         return reward, (not diverged) and (e_prev is None or e <= e_prev)
 
+    def observe_reset(self, out: np.ndarray, coords: np.ndarray) -> None:
+        """Observation before the first trial, written into float32 rows ``out`` (B, 10)."""
+        out[:, 0:4] = 0.0
+        out[:, 4:8] = coords
+        out[:, 8] = 0.0
+        out[:, 9] = 1.0
+
     def observe(
         self,
         out: np.ndarray,
-        e: float | None,
-        e_joint: np.ndarray | None,
-        e_prev: float | None,
+        e3: np.ndarray,
+        le_prev: np.ndarray,
+        has_prev: np.ndarray,
         coords: np.ndarray,
-        trials_done: int,
-        monotone: bool,
-    ) -> None:
-        """Write the observation (see the env docstring) into the float32 row ``out``."""
-        if e is None:
-            out[0:4] = 0.0
-        else:
-            le = _log_e(e)
-            out[0] = le
-            out[1] = _log_e(float(e_joint[0]))
-            out[2] = _log_e(float(e_joint[1]))
-            out[3] = 0.0 if e_prev is None else le - _log_e(e_prev)
-        out[4:8] = coords
-        out[8] = min(1.0, trials_done / self.budget)
-        out[9] = 1.0 if monotone else 0.0
+        trials_done: np.ndarray,
+        monotone: np.ndarray,
+    ) -> np.ndarray:
+        """Write the observations (see the env docstring) of B finished trials into ``out``.
+
+        ``e3`` (B, 3) holds e_l^max and the two joint maxima, ``le_prev`` (B,) the
+        clipped log10 e_{l-1}^max (used where ``has_prev``). Returns the clipped logs
+        (B, 3). Only elementwise numpy operations, so a batch gives its rows' bits.
+        """
+        le = np.log10(np.maximum(e3, _E_LOW))  # contiguous input: one code path for any B
+        le = np.minimum(le, LOG_E_HIGH)
+        out[:, 0:3] = le
+        out[:, 3] = np.where(has_prev, le[:, 0] - le_prev, 0.0)
+        out[:, 4:8] = coords
+        out[:, 8] = np.minimum(trials_done / self.budget, 1.0)
+        out[:, 9] = monotone
+        return le
 
 
 class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -317,7 +324,9 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self.budget = self.core.budget
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
-        self._obs = np.zeros(OBS_DIM, np.float32)
+        self._obs = np.zeros((1, OBS_DIM), np.float32)
+        self._e3 = np.zeros((1, 3))
+        self._le_prev = np.zeros(1)
         self._u: np.ndarray | None = None  # None until reset
         self._done = True
 
@@ -336,8 +345,8 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self._done = False
         self._e_hist: list[float] = []
         self._q_last: np.ndarray | None = None
-        self.core.observe(self._obs, None, None, None, self._coords, 0, True)
-        return self._obs.copy(), {}
+        self.core.observe_reset(self._obs, self._coords)
+        return self._obs[0].copy(), {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
@@ -354,10 +363,14 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         ell = self._trial
         reward, mono_step = core.score(res.e_max, self._e_prev, res.diverged, ell)
         self._monotone = self._monotone and mono_step
-        core.observe(
-            self._obs, res.e_max, res.e_max_joint, self._e_prev, self._coords, ell + 1,
+        e3 = self._e3
+        e3[0, 0] = res.e_max
+        e3[0, 1:3] = res.e_max_joint
+        le = core.observe(
+            self._obs, e3, self._le_prev, self._e_prev is not None, self._coords, ell + 1,
             self._monotone,
         )  # fmt: skip
+        self._le_prev = le[:, 0]
         terminated = bool(res.diverged)
         truncated = (not terminated) and ell + 1 >= self.budget
         self._done = terminated or truncated
@@ -375,7 +388,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
             "monotone": self._monotone,
             "diverged": terminated,
         }
-        return self._obs.copy(), reward, terminated, truncated, info
+        return self._obs[0].copy(), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

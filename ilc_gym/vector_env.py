@@ -107,6 +107,7 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._coords = np.zeros((nb, 4))
         self._obs = np.zeros((nb, OBS_DIM), np.float32)
         self._trial = np.zeros(nb, dtype=np.int64)
+        self._le_prev = np.zeros(nb)
         self._e_prev: list[float | None] = [None] * nb
         self._monotone = [True] * nb
         self._e_hist: list[list[float]] = [[] for _ in range(nb)]
@@ -153,7 +154,7 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._monotone[i] = True
         self._e_hist[i] = []
         self._has_q[i] = False
-        self.core.observe(self._obs[i], None, None, None, self._coords[i], 0, True)
+        self.core.observe_reset(self._obs[i : i + 1], self._coords[i])
 
     # -- step ------------------------------------------------------------------------
     def step(
@@ -193,30 +194,33 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._w, self._w_nx = self._w_nx, self._w
 
         rewards = np.zeros(nb)
-        terminated = np.zeros(nb, dtype=np.bool_)
-        truncated = np.zeros(nb, dtype=np.bool_)
-        stats = self._stats.tolist()
-        status = self._status.tolist()
+        terminated = self._status != 0
+        e_list = self._stats[:, 0].tolist()
+        diverged = terminated.tolist()
         trials = self._trial.tolist()
+        e_prev, mono = self._e_prev, self._monotone
         for i in range(nb):
-            e, diverged, ell = stats[i][0], status[i] != 0, trials[i]
-            r, mono_step = core.score(e, self._e_prev[i], diverged, ell)
+            e = e_list[i]
+            r, mono_step = core.score(e, e_prev[i], diverged[i], trials[i])
             rewards[i] = r
-            self._monotone[i] = self._monotone[i] and mono_step
-            core.observe(
-                self._obs[i], e, self._stats[i, 1:3], self._e_prev[i], self._coords[i],
-                ell + 1, self._monotone[i],
-            )  # fmt: skip
-            terminated[i] = diverged
-            truncated[i] = (not diverged) and ell + 1 >= self.limit
-            self._e_prev[i] = e
-            self._trial[i] = ell + 1
-            if self.render_mode is not None:
-                self._e_hist[i].append(e)
-                self._has_q[i] = True
+            mono[i] = mono[i] and mono_step
+            e_prev[i] = e
+        if self.render_mode is not None:
+            for i in range(nb):
+                self._e_hist[i].append(e_list[i])
+            self._has_q[:] = True
+        self._trial += 1
+        monotone = np.array(mono, dtype=np.bool_)
+        le = core.observe(
+            self._obs, self._stats[:, 0:3], self._le_prev, self._trial > 1, self._coords,
+            self._trial, monotone,
+        )  # fmt: skip
+        self._le_prev = le[:, 0]
+        truncated = ~terminated & (self._trial >= self.limit)
         done = terminated | truncated
-        info = self._infos(terminated, done)
-        if done.any():
+        any_done = bool(done.any())
+        info = self._infos(monotone, terminated, done, any_done)
+        if any_done:
             final_obs = np.full(nb, None, dtype=object)
             for i in np.flatnonzero(done):
                 final_obs[i] = self._obs[i].copy()
@@ -225,22 +229,26 @@ class TT3000ILCVectorEnv(VectorEnv):
             info["_final_obs"] = done.copy()
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def _infos(self, terminated: np.ndarray, done: np.ndarray) -> dict[str, Any]:
+    def _infos(
+        self, monotone: np.ndarray, terminated: np.ndarray, done: np.ndarray, any_done: bool
+    ) -> dict[str, Any]:
         """Per-key arrays with ``_key`` masks, laid out as ``SyncVectorEnv`` lays them."""
+        st = self._stats
         values = {
-            "e_max": self._stats[:, 0].copy(),
-            "e_max_joint": self._stats[:, 1:3].copy(),
-            "e_rms": self._stats[:, 3].copy(),
+            "e_max": st[:, 0].copy(),
+            "e_max_joint": st[:, 1:3].copy(),
+            "e_rms": st[:, 3].copy(),
             "gains": self._gains.copy(),
             "trial": self._trial - 1,
-            "monotone": np.array(self._monotone, dtype=np.bool_),
+            "monotone": monotone,
             "diverged": terminated.copy(),
         }
         info: dict[str, Any] = {}
-        if not done.any():  # the common case: every sub-env carries on
+        if not any_done:  # the common case: every sub-env carries on
+            mask = np.ones(self.num_envs, dtype=np.bool_)
             for key in _INFO_KEYS:
                 info[key] = values[key]
-                info[f"_{key}"] = np.ones(self.num_envs, dtype=np.bool_)
+                info[f"_{key}"] = mask.copy()
             return info
         live = ~done
         if live.any():

@@ -168,10 +168,9 @@ def test_observation_holds_the_documented_features():
     obs1, _, _, _, info1 = env.step(action)
     obs2, _, _, _, info2 = env.step(action)
     assert obs2.dtype == np.float32 and obs2.shape == (10,)
-    assert obs2[0] == np.float32(math.log10(info2["e_max"]))
-    assert obs2[1] == np.float32(math.log10(info2["e_max_joint"][0]))
-    assert obs2[2] == np.float32(math.log10(info2["e_max_joint"][1]))
-    assert obs2[3] == np.float32(math.log10(info2["e_max"]) - math.log10(info1["e_max"]))
+    assert obs2[0] == np.float32(np.log10(info2["e_max"]))
+    np.testing.assert_array_equal(obs2[1:3], np.log10(info2["e_max_joint"]).astype(np.float32))
+    assert obs2[3] == np.float32(np.log10(info2["e_max"]) - np.log10(info1["e_max"]))
     assert obs1[3] == 0.0  # no previous trial at l = 0
     np.testing.assert_array_equal(obs2[4:8], action)
     assert obs2[8] == np.float32(2 / 40)
