@@ -160,6 +160,26 @@ class EnvCore:
         reward = trial_reward(e, e_prev, diverged, self.reward_cfg, remaining)
         return reward, (not diverged) and (e_prev is None or e <= e_prev)
 
+    def observe_one(
+        self,
+        out: np.ndarray,
+        e3: np.ndarray,
+        le_prev: float,
+        has_prev: bool,
+        coords: np.ndarray,
+        trials_done: int,
+        monotone: bool,
+    ) -> float:
+        """:meth:`observe` for one trial (``out`` (10,), ``e3`` (3,)), on the single env's
+        hot path: the same operations in the same order, so the same bits. Returns the
+        clipped log10 e_l^max."""
+        le = np.minimum(np.log10(np.maximum(e3, _E_LOW)), LOG_E_HIGH).tolist()
+        d = le[0] - le_prev if has_prev else 0.0
+        c = coords.tolist()
+        frac = min(trials_done / self.budget, 1.0)
+        out[:] = (le[0], le[1], le[2], d, c[0], c[1], c[2], c[3], frac, 1.0 if monotone else 0.0)
+        return le[0]
+
     def observe_reset(self, out: np.ndarray, coords: np.ndarray) -> None:
         """Observation before the first trial, written into float32 rows ``out`` (B, 10)."""
         out[:, 0:4] = 0.0
@@ -324,9 +344,9 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self.budget = self.core.budget
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
-        self._obs = np.zeros((1, OBS_DIM), np.float32)
-        self._e3 = np.zeros((1, 3))
-        self._le_prev = np.zeros(1)
+        self._obs = np.zeros(OBS_DIM, np.float32)
+        self._e3 = np.zeros(3)
+        self._le_prev = 0.0
         self._u: np.ndarray | None = None  # None until reset
         self._done = True
 
@@ -345,8 +365,8 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self._done = False
         self._e_hist: list[float] = []
         self._q_last: np.ndarray | None = None
-        self.core.observe_reset(self._obs, self._coords)
-        return self._obs[0].copy(), {}
+        self.core.observe_reset(self._obs[None], self._coords)
+        return self._obs.copy(), {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
@@ -364,13 +384,12 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         reward, mono_step = core.score(res.e_max, self._e_prev, res.diverged, ell)
         self._monotone = self._monotone and mono_step
         e3 = self._e3
-        e3[0, 0] = res.e_max
-        e3[0, 1:3] = res.e_max_joint
-        le = core.observe(
+        e3[0] = res.e_max
+        e3[1:3] = res.e_max_joint
+        self._le_prev = core.observe_one(
             self._obs, e3, self._le_prev, self._e_prev is not None, self._coords, ell + 1,
             self._monotone,
         )  # fmt: skip
-        self._le_prev = le[:, 0]
         terminated = bool(res.diverged)
         truncated = (not terminated) and ell + 1 >= self.budget
         self._done = terminated or truncated
@@ -388,7 +407,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
             "monotone": self._monotone,
             "diverged": terminated,
         }
-        return self._obs[0].copy(), reward, terminated, truncated, info
+        return self._obs.copy(), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -84,7 +84,9 @@ def bench_env(
         def run() -> None:
             e.reset(seed=0)
             for _ in range(budget):
-                e.step(action)
+                _, _, term, trunc, _ = e.step(action)
+                if term or trunc:  # only on a diverging grid: the timing is then meaningless
+                    break
 
         return run
 
