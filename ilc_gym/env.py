@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from ilc_gym import kernel
 from ilc_gym.gains import GainSpace, validate_gains
 from ilc_gym.reward import RewardConfig, trial_reward
 from ilc_gym.simulator import (
@@ -345,9 +346,14 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
         self._obs = np.zeros(OBS_DIM, np.float32)
-        self._e3 = np.zeros(3)
         self._le_prev = 0.0
-        self._u: np.ndarray | None = None  # None until reset
+        # trial buffers, allocated once: feedforward (u, w) and its next value ping-pong
+        n = self.core.sim.n_samples
+        self._u, self._u_nx = np.zeros((n, 2)), np.zeros((n, 2))
+        self._w, self._w_nx = np.zeros((n, 2)), np.zeros((n, 2))
+        self._q = np.zeros((n, 4))
+        self._stats = np.zeros(kernel.N_STATS)
+        self._started = False
         self._done = True
 
     # -- Gymnasium API ---------------------------------------------------------------
@@ -355,16 +361,16 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        sim = self.core.sim
         self._coords = self.core.start_coords(self.np_random, options)
-        self._u = sim.zero_feedforward()  # u_0 = 0
-        self._w = sim.zero_feedforward()
+        self._u[:] = 0.0  # u_0 = 0
+        self._w[:] = 0.0
         self._trial = 0
         self._e_prev: float | None = None
         self._monotone = True
         self._done = False
         self._e_hist: list[float] = []
-        self._q_last: np.ndarray | None = None
+        self._started = True
+        self._has_q = False
         self.core.observe_reset(self._obs[None], self._coords)
         return self._obs.copy(), {}
 
@@ -379,29 +385,36 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         core = self.core
         self._coords = core.next_coords(self._coords, a)
         gains = core.space.to_gains(self._coords)
-        res, q, self._u, self._w = core.sim.trial(self._u, self._w, gains)  # eqs. (10), (2)
+        # eqs. (10), (2): the kernel call of ILCSimulator.trial on preallocated buffers;
+        # its checks are redundant here (gains from GainSpace, (u, w) from the kernel,
+        # which stops a trial before anything turns non-finite)
+        sim, st = core.sim, self._stats
+        status = kernel.trial(
+            sim.pt, sim.pe, sim.traj, sim.h, sim.x0, self._u, self._w, gains,
+            sim.current_operator, sim.divergence_bound, self._q, self._u_nx, self._w_nx, st,
+        )  # fmt: skip
+        self._u, self._u_nx = self._u_nx, self._u
+        self._w, self._w_nx = self._w_nx, self._w
+        e_max, e1, e2, e_rms = st.tolist()
+        terminated = status != 0
         ell = self._trial
-        reward, mono_step = core.score(res.e_max, self._e_prev, res.diverged, ell)
+        reward, mono_step = core.score(e_max, self._e_prev, terminated, ell)
         self._monotone = self._monotone and mono_step
-        e3 = self._e3
-        e3[0] = res.e_max
-        e3[1:3] = res.e_max_joint
         self._le_prev = core.observe_one(
-            self._obs, e3, self._le_prev, self._e_prev is not None, self._coords, ell + 1,
+            self._obs, st[:3], self._le_prev, self._e_prev is not None, self._coords, ell + 1,
             self._monotone,
         )  # fmt: skip
-        terminated = bool(res.diverged)
         truncated = (not terminated) and ell + 1 >= self.budget
         self._done = terminated or truncated
         self._trial = ell + 1
-        self._e_prev = res.e_max
+        self._e_prev = e_max
         if self.render_mode is not None:
-            self._e_hist.append(res.e_max)
-            self._q_last = q
+            self._e_hist.append(e_max)
+            self._has_q = True
         info = {
-            "e_max": res.e_max,
-            "e_max_joint": res.e_max_joint,
-            "e_rms": res.e_rms,
+            "e_max": e_max,
+            "e_max_joint": np.array([e1, e2]),
+            "e_rms": e_rms,
             "gains": gains,
             "trial": ell,
             "monotone": self._monotone,
@@ -413,9 +426,9 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
-        hist = self._e_hist if self._u is not None else []
-        q = self._q_last if self._u is not None else None
-        return render_frame(self.core, hist, q)
+        if not self._started:
+            return render_frame(self.core, [], None)
+        return render_frame(self.core, self._e_hist, self._q if self._has_q else None)
 
     def close(self) -> None:
         self._done = True
