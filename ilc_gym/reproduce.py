@@ -1,11 +1,13 @@
 """Reproduce the paper's Figs. 4-7 and its numbers, and compare them side by side.
 
 ``ilc-gym reproduce --out DIR`` (or ``experiments/reproduce_paper.py``) runs every
-gain ladder of section 4 for both Coulomb models, writes the PNGs, a
-``summary.json`` of every number the comparison table uses, and the report
-``paper_reproduction.md`` (rendered from that JSON). ``--check`` recomputes the
-numbers and compares them with a committed ``summary.json``, exiting non-zero on a
-mismatch, and checks that the committed report's table is the rendering of it.
+gain ladder of section 4 for every variant of :data:`VARIANTS` (Coulomb law sign or
+tanh, Coulomb term of the velocity as in eq. (7) or of the position as eq. (10)
+literally reads, and two operator combinations), writes the PNGs, a ``summary.json``
+of every number the report's tables use, and the report ``paper_reproduction.md``
+(rendered from that JSON). ``--check`` recomputes the numbers and compares them with
+a committed ``summary.json``, exiting non-zero on a mismatch, and checks that the
+committed report's tables are the rendering of it.
 
 Only the public API is used: :class:`ilc_gym.ILCSimulator` (``run``/``run_batch``),
 :func:`ilc_gym.convergence_condition` and the Table 1 parameter sets.
@@ -26,10 +28,11 @@ import numpy as np
 
 from ilc_gym.model import convergence_condition
 from ilc_gym.params import TT3000_ESTIMATED, TT3000_STANDARD
+from ilc_gym.reproduce_plots import plot_all
 from ilc_gym.reproduce_report import (
     FRICTIONS,
     REPORT_TEMPLATE,
-    render_readings,
+    generated_tables,
     render_report,
     render_table,
 )
@@ -38,7 +41,9 @@ from ilc_gym.simulator import ILCSimulator
 __all__ = [
     "FIGURES",
     "MONO_ATOL",
+    "PLOTTED",
     "READINGS",
+    "VARIANTS",
     "check",
     "compute",
     "main",
@@ -85,6 +90,34 @@ def _fc(p, k1: float, k2: float | None = None):
     return dataclasses.replace(p, fc1=p.fc1 * k1, fc2=p.fc2 * (k1 if k2 is None else k2))
 
 
+#: The configurations every figure, the Kp sweep and the comparison table are computed
+#: for: name -> (what it reads, ILCSimulator kwargs). ``sign``/``tanh`` are the default
+#: reading (Coulomb term of the velocity, eq. (7)); ``*-position`` take the Coulomb term
+#: of the joint position, eq. (10)'s Delta f = f(q1, q2, f_c1, f_c2) - f_hat(q1, q2, ...)
+#: read literally (``coulomb_argument="position"``, plant and model alike).
+VARIANTS: dict[str, tuple[str, dict]] = {
+    "sign": ("f_c sign(dq), eq. (7) as printed", {"friction": "sign"}),
+    "tanh": ("f_c tanh(dq / 0.01), smoothed eq. (7)", {"friction": "tanh"}),
+    "sign-position": (
+        "f_c sign(q), eq. (10)'s Delta f(q1, q2) read literally",
+        {"friction": "sign", "coulomb_argument": "position"},
+    ),
+    "tanh-position": (
+        "f_c tanh(q / 0.01), smoothed position reading",
+        {"friction": "tanh", "coulomb_argument": "position"},
+    ),
+    "sign-position-current": (
+        "f_c sign(q) and L = A_hat(q_{l+1}) (eq. 2 as printed)",
+        {"friction": "sign", "coulomb_argument": "position", "operator": "current"},
+    ),
+    "tanh-position-current": (
+        "f_c tanh(q / 0.01) and L = A_hat(q_{l+1})",
+        {"friction": "tanh", "coulomb_argument": "position", "operator": "current"},
+    ),
+}
+#: Variants whose PNGs are written (the operator combinations only enter the tables).
+PLOTTED = ("sign", "tanh", "sign-position", "tanh-position")
+
 #: Alternative readings: name -> (what it tests, ILCSimulator kwargs, error norm).
 #: ``norm`` is "l2" (max_t ||e||_2, the paper's definition) or "maxabs" (max_t max_i |e_i|).
 READINGS: dict[str, tuple[str, dict, str]] = {
@@ -119,6 +152,16 @@ READINGS: dict[str, tuple[str, dict, str]] = {
         {"plant": _fc(_S, 0.3), "model": _fc(_E, 0.3)},
         "l2",
     ),
+    "Coulomb of position": (
+        "f_c sign(q) / tanh(q / eps): eq. (10)'s Delta f(q1, q2) literally",
+        {"coulomb_argument": "position"},
+        "l2",
+    ),
+    "position + operator=current": (
+        "Coulomb of position and L = A_hat(q_{l+1})",
+        {"coulomb_argument": "position", "operator": "current"},
+        "l2",
+    ),
     "eps=1e-3": ("tanh width 1e-3 rad/s (tanh rows only differ)", {"friction_eps": 1e-3}, "l2"),
     "eps=1e-1": ("tanh width 1e-1 rad/s (tanh rows only differ)", {"friction_eps": 1e-1}, "l2"),
     "n=501": ("grid of 501 points (h = 12.6 ms)", {"n_samples": 501}, "l2"),
@@ -126,7 +169,7 @@ READINGS: dict[str, tuple[str, dict, str]] = {
     "n=2001": ("grid of 2001 points (t = pi on the grid)", {"n_samples": 2001}, "l2"),
 }
 #: The readings ``--check`` recomputes (the others only in a full run).
-CHECK_READINGS = ("default", "swapped sets", "no Coulomb mismatch")
+CHECK_READINGS = ("default", "swapped sets", "no Coulomb mismatch", "Coulomb of position")
 #: Gains each reading is evaluated at: 5b, e_0(1, 8), the final gains, and the Lp ladder.
 _READING_GAINS = [(0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 2, 8)] + FIGURES["7a"][1]
 
@@ -157,6 +200,7 @@ def _curve_stats(e: np.ndarray, diverged: bool) -> dict:
         "mono_floor": monotone_above_floor(e) and not diverged,
         "n_rises": int(np.sum(d > 0.0)),
         "n_rises_tol": int(np.sum(d > MONO_ATOL)),
+        "max_rise": float(max(d.max(), 0.0)) if d.size else 0.0,
         "diverged": bool(diverged),
     }
 
@@ -171,16 +215,23 @@ def _progress(total: int, enabled: bool):
 
 
 def compute(
-    frictions: tuple[str, ...] = FRICTIONS,
+    variants: tuple[str, ...] = tuple(VARIANTS),
     readings: tuple[str, ...] = tuple(READINGS),
     *,
     progress: bool = True,
 ) -> tuple[dict, dict]:
-    """Run every ladder, the Kp sweep and the readings.
+    """Run every ladder and the Kp sweep for each variant, then the readings.
 
     Returns ``(summary, curves)``: ``summary`` holds the JSON-able numbers of the
-    report; ``curves`` the arrays the figures plot (not saved to JSON).
+    report; ``curves`` the arrays the figures plot (not saved to JSON; the Fig. 5a
+    trajectories only for the variants of :data:`PLOTTED`).
     """
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise ValueError(f"variants: unknown {unknown}, expected some of {tuple(VARIANTS)}")
+    unknown = [r for r in readings if r not in READINGS]
+    if unknown:
+        raise ValueError(f"readings: unknown {unknown}, expected some of {tuple(READINGS)}")
     z = np.linspace(-1.0, 1.0, 2001)
     _, cond = convergence_condition(_S, _E, z)
     summary: dict = {
@@ -198,12 +249,13 @@ def compute(
             "z_at_min": float(z[cond.argmin()]),
             "holds": bool(cond.max() < 1.0),
         },
-        "frictions": {},
+        "variants": {},
+        "variant_descriptions": {k: VARIANTS[k][0] for k in variants},
         "readings": {},
         "reading_descriptions": {k: READINGS[k][0] for k in readings},
     }
     curves: dict = {"fig4": (z, cond)}
-    jobs = len(frictions) * (len(FIGURES) + 2) + len(readings) * len(frictions)
+    jobs = len(variants) * (len(FIGURES) + 2) + len(readings) * len(FRICTIONS)
     bar = _progress(jobs, progress)
 
     def step(what: str) -> None:
@@ -211,8 +263,8 @@ def compute(
             bar.set_postfix_str(what)
             bar.update(1)
 
-    for fr in frictions:
-        sim = ILCSimulator(friction=fr)
+    for v in variants:
+        sim = ILCSimulator(**VARIANTS[v][1])
         out: dict = {"figures": {}}
         for fig, (_, gains, n_trials, _) in FIGURES.items():
             b = sim.run_batch(np.asarray(gains, dtype=np.float64), n_trials)
@@ -220,25 +272,27 @@ def compute(
                 {"gains": list(map(float, g)), **_curve_stats(b.e_max[i], bool(b.diverged[i]))}
                 for i, g in enumerate(gains)
             ]
-            curves[(fr, fig)] = b.e_max
-            step(f"{fr} fig {fig}")
+            curves[(v, fig)] = b.e_max
+            step(f"{v} fig {fig}")
         out["e20_over_e0_5b"] = out["figures"]["5b"][0]["e_last"] / out["figures"]["5b"][0]["e0"]
         sweep = np.zeros((KP_SWEEP.size, 4))
         sweep[:, 0] = KP_SWEEP
         e0 = sim.run_batch(sweep, 1).e_max[:, 0]
-        out["kp_sweep_e0"] = [float(v) for v in e0]
+        out["kp_sweep_e0"] = [float(x) for x in e0]
         out["kp_sweep_argmin"] = float(KP_SWEEP[int(np.argmin(e0))])
         out["kp_sweep_min"] = float(e0.min())
-        curves[(fr, "kp_sweep")] = e0
-        step(f"{fr} Kp sweep")
-        rec = sim.run(FIGURES["5b"][1][0], TRIAL_5A + 1, record=True)
-        curves[(fr, "5a")] = (sim.traj[::2, 0, :], sim.traj[::2, 1, :], rec.q[0], rec.q[TRIAL_5A])
-        step(f"{fr} fig 5a")
-        summary["frictions"][fr] = out
+        curves[(v, "kp_sweep")] = e0
+        step(f"{v} Kp sweep")
+        if v in PLOTTED:
+            rec = sim.run(FIGURES["5b"][1][0], TRIAL_5A + 1, record=True)
+            qd, dqd = sim.traj[::2, 0, :], sim.traj[::2, 1, :]
+            curves[(v, "5a")] = (qd, dqd, rec.q[0], rec.q[TRIAL_5A])
+        step(f"{v} fig 5a")
+        summary["variants"][v] = out
     for name in readings:
         _, kwargs, norm = READINGS[name]
         summary["readings"][name] = {}
-        for fr in frictions:
+        for fr in FRICTIONS:
             sim = ILCSimulator(friction=fr, **kwargs)
             b = sim.run_batch(np.asarray(_READING_GAINS, dtype=np.float64), 61)
             e = b.e_max if norm == "l2" else b.e_max_joint.max(axis=-1)
@@ -258,65 +312,6 @@ def compute(
     if bar is not None:
         bar.close()
     return summary, curves
-
-
-# -- figures ---------------------------------------------------------------------------
-def plot_all(curves: dict, out: Path, frictions: tuple[str, ...]) -> list[Path]:
-    """Write the PNGs of Figs. 4-7 (one set per friction model); returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out.mkdir(parents=True, exist_ok=True)
-    paths: list[Path] = []
-
-    def save(fig, name: str) -> None:
-        p = out / name
-        fig.savefig(p, dpi=100)
-        plt.close(fig)
-        paths.append(p)
-
-    z, cond = curves["fig4"]
-    fig, ax = plt.subplots(figsize=(5, 3.2), layout="constrained")
-    ax.plot(z, cond)
-    ax.axhline(1.0, color="k", lw=0.8, ls="--")
-    ax.set(xlabel=r"$z=\cos q_2$", ylabel=r"$\|I-\hat A(z)A^{-1}(z)\|_2$", title="Fig. 4")
-    save(fig, "fig4_condition.png")
-    names = ("Kp", "Kv", "Lp", "Lv")
-    for fr in frictions:
-        qd, dqd, q0, q20 = curves[(fr, "5a")]
-        fig, axs = plt.subplots(1, 3, figsize=(11, 3.4), layout="constrained")
-        for q, lab, st in ((q0, "l = 0", "-"), (q20, f"l = {TRIAL_5A}", "-")):
-            axs[0].plot(q[:, 0], q[:, 1], st, label=lab)
-            axs[1].plot(q[:, 0], q[:, 2], st, label=lab)
-            axs[2].plot(q[:, 1], q[:, 3], st, label=lab)
-        axs[0].plot(qd[:, 0], qd[:, 1], "k--", label="desired")
-        axs[1].plot(qd[:, 0], dqd[:, 0], "k--", label="desired")
-        axs[2].plot(qd[:, 1], dqd[:, 1], "k--", label="desired")
-        axs[0].set(xlabel="q1 [rad]", ylabel="q2 [rad]", title="joint-space path")
-        axs[1].set(xlabel="q1 [rad]", ylabel="dq1 [rad/s]", title="phase plane, joint 1")
-        axs[2].set(xlabel="q2 [rad]", ylabel="dq2 [rad/s]", title="phase plane, joint 2")
-        axs[0].legend(fontsize=8)
-        fig.suptitle(f"Fig. 5a: gains (0,0,0,0), friction={fr}")
-        save(fig, f"fig5a_{fr}.png")
-        for fname, (caption, gains, n_trials, k) in FIGURES.items():
-            e = curves[(fr, fname)]
-            fig, ax = plt.subplots(figsize=(5, 3.4), layout="constrained")
-            ell = np.arange(n_trials)
-            for i, g in enumerate(gains):
-                ax.semilogy(ell, e[i], marker=".", ms=3, label=f"{names[k]}={g[k]:g}")
-            ax.set(xlabel="iteration l", ylabel=r"$e_l^{max}$ [rad]")
-            ax.set_title(f"Fig. {fname}: {caption}\nfriction={fr}", fontsize=9)
-            ax.grid(True, which="major", alpha=0.3)
-            ax.legend(fontsize=8)
-            save(fig, f"fig{fname}_{fr}.png")
-        fig, ax = plt.subplots(figsize=(5, 3.2), layout="constrained")
-        ax.plot(KP_SWEEP, curves[(fr, "kp_sweep")], marker=".")
-        ax.set(xlabel="Kp (Kv = Lp = Lv = 0)", ylabel=r"$e_0^{max}$ [rad]")
-        ax.set_title(f"e_0^max along a fine Kp sweep, friction={fr}", fontsize=9)
-        save(fig, f"kp_sweep_{fr}.png")
-    return paths
 
 
 # -- check -----------------------------------------------------------------------------
@@ -345,39 +340,48 @@ def _compare(new: object, old: object, path: str, errors: list[str]) -> None:
 def check(
     summary_path: Path,
     report_path: Path | None,
-    frictions: tuple[str, ...] = FRICTIONS,
+    variants: tuple[str, ...] = tuple(VARIANTS),
     readings: tuple[str, ...] = CHECK_READINGS,
     *,
     progress: bool = False,
 ) -> list[str]:
-    """Recompute the table's numbers and compare with the committed ones.
+    """Recompute the tables' numbers and compare with the committed ones.
 
-    Returns the list of mismatches (empty: the check passed). The report's tables
-    must equal the rendering of the committed ``summary.json``.
+    Returns the list of mismatches (empty: the check passed). Every generated table
+    of the report must equal its rendering from the committed ``summary.json``.
     """
     committed = json.loads(summary_path.read_text())
-    new, _ = compute(frictions, readings, progress=progress)
+    new, _ = compute(variants, readings, progress=progress)
     errors: list[str] = []
     _compare(new["fig4"], committed["fig4"], "fig4", errors)
     _compare(new["config"], committed["config"], "config", errors)
-    for fr in frictions:
-        _compare(new["frictions"][fr], committed["frictions"][fr], f"frictions.{fr}", errors)
+    for key in ("variants", "variant_descriptions"):
+        if key not in committed:
+            errors.append(f"{key}: missing in the committed summary")
+    for v in variants if not errors else ():
+        for key in ("variants", "variant_descriptions"):
+            if v not in committed[key]:
+                errors.append(f"{key}.{v}: missing in the committed summary")
+            else:
+                _compare(new[key][v], committed[key][v], f"{key}.{v}", errors)
     for name in readings:
+        if name not in committed["readings"]:
+            errors.append(f"readings.{name}: missing in the committed summary")
+            continue
         _compare(
             new["reading_descriptions"][name], committed["reading_descriptions"][name],
             f"reading_descriptions.{name}", errors,
         )  # fmt: skip
-        for fr in frictions:
+        for fr in FRICTIONS:
             _compare(
                 new["readings"][name][fr], committed["readings"][name][fr],
                 f"readings.{name}.{fr}", errors,
             )  # fmt: skip
-    if report_path is not None:
+    if report_path is not None and not errors:
         text = report_path.read_text()
-        if render_table(committed) not in text:
-            errors.append(f"{report_path}: comparison table is not the rendering of {summary_path}")
-        if render_readings(committed) not in text:
-            errors.append(f"{report_path}: readings table is not the rendering of {summary_path}")
+        for title, table in generated_tables(committed).items():
+            if table not in text:
+                errors.append(f"{report_path}: {title} is not the rendering of {summary_path}")
     return errors
 
 
@@ -390,45 +394,61 @@ def main(argv: list[str] | None = None) -> int:
     """``ilc-gym reproduce``: figures, summary.json and report; or ``--check``."""
     p = argparse.ArgumentParser(
         prog="ilc-gym reproduce",
-        description="Reproduce the paper's Figs. 4-7 and numbers (both friction models) and "
-        "write the side-by-side report.",
+        description="Reproduce the paper's Figs. 4-7 and numbers for each variant (Coulomb "
+        "law sign/tanh, Coulomb term of the velocity (eq. 7, default) or of the position "
+        "(eq. 10 read literally), operator combinations) and write the side-by-side report.",
+        epilog="variants: "
+        + "; ".join(f"{k} = {d}" for k, (d, _) in VARIANTS.items())
+        + ". PNGs are written for: "
+        + ", ".join(PLOTTED)
+        + ".",
     )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder of PNGs and summary.json")
     p.add_argument("--report", type=Path, default=DEFAULT_REPORT, help="markdown report path")
-    p.add_argument("--friction", choices=("sign", "tanh", "both"), default="both")
+    p.add_argument(
+        "--variant", action="append", choices=tuple(VARIANTS), metavar="NAME",
+        help="compute only this variant (repeatable; default: all). OUT/summary.json then "
+        "holds only these, so give another --out; the report is written only when all "
+        "variants and the readings are computed",
+    )  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     p.add_argument("--no-readings", action="store_true", help="skip the alternative readings")
     p.add_argument(
         "--check", action="store_true",
-        help="recompute the table numbers and compare with OUT/summary.json and the report "
-        "(readings: a subset); exit 1 on a mismatch",
+        help="recompute the numbers of the variants (and of the readings "
+        f"{', '.join(CHECK_READINGS)}), compare with OUT/summary.json and check that the "
+        "report's tables render from it; exit 1 on a mismatch",
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
-    frictions = FRICTIONS if a.friction == "both" else (a.friction,)
+    variants = tuple(VARIANTS) if not a.variant else tuple(dict.fromkeys(a.variant))
     progress = not a.quiet
     t0 = time.perf_counter()
     if a.check:
         report = a.report if a.report.exists() else None
-        errors = check(a.out / "summary.json", report, frictions, progress=progress)
+        errors = check(a.out / "summary.json", report, variants, progress=progress)
         for e in errors:
             print("MISMATCH", e)
         dt = time.perf_counter() - t0
         print(f"check {'FAILED' if errors else 'passed'}: {len(errors)} mismatches ({dt:.1f} s)")
         return 1 if errors else 0
     readings = () if a.no_readings else tuple(READINGS)
-    summary, curves = compute(frictions, readings, progress=progress)
+    summary, curves = compute(variants, readings, progress=progress)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     if not a.no_plots:
-        plot_all(curves, a.out, frictions)
-    if frictions == FRICTIONS and readings:
+        plotted = tuple(v for v in variants if v in PLOTTED)
+        plot_all(
+            curves, a.out, plotted, FIGURES, KP_SWEEP, TRIAL_5A, summary["variant_descriptions"]
+        )
+    complete = variants == tuple(VARIANTS) and readings == tuple(READINGS)
+    if complete:
         a.report.parent.mkdir(parents=True, exist_ok=True)
         a.report.write_text(render_report(summary, REPORT_TEMPLATE))
         print(f"report: {a.report}")
+        print(render_table(summary))
     else:
-        print("report not written (needs --friction both and the readings)")
-    print(render_table(summary) if frictions == FRICTIONS else json.dumps(summary["fig4"]))
+        print("report not written (needs every variant and the readings)")
     print(f"outputs in {a.out} ({time.perf_counter() - t0:.1f} s, {os.cpu_count()} cpus)")
     return 0
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ilc_gym import TT3000_ESTIMATED, TT3000_STANDARD, convergence_condition
-from ilc_gym.reproduce import check, main, monotone, monotone_above_floor
+from ilc_gym.reproduce import VARIANTS, check, main, monotone, monotone_above_floor
+from ilc_gym.reproduce_report import agreement_counts
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY = ROOT / "experiments/results/paper/summary.json"
@@ -31,9 +33,9 @@ def test_monotone_verdicts_follow_their_definitions():
     assert monotone_above_floor(np.array([1.0, 0.5, 2e-5, 3e-5]), floor=1e-4)
 
 
-def test_committed_report_recomputes_from_the_code_tanh():
-    # The sign half is covered by the slow test; tanh is the package default.
-    errors = check(SUMMARY, REPORT, frictions=("tanh",))
+def test_committed_report_recomputes_from_the_code_tanh_and_sign_position():
+    # tanh is the package default, sign-position the report's third result column.
+    errors = check(SUMMARY, REPORT, variants=("tanh", "sign-position"))
     assert errors == []
 
 
@@ -42,10 +44,29 @@ def test_check_detects_a_changed_number(tmp_path):
     assert text != SUMMARY.read_text()
     bad = tmp_path / "summary.json"
     bad.write_text(text)
-    errors = check(bad, None, frictions=("tanh",), readings=("default",))
+    errors = check(bad, None, variants=("tanh",), readings=("default",))
     assert errors and "e0" in errors[0]
 
 
-def test_reproduce_check_cli_passes_for_both_frictions():
+def test_check_detects_a_report_table_edited_by_hand(tmp_path):
+    report = tmp_path / "report.md"
+    report.write_text(REPORT.read_text().replace("| 12 of 17 |", "| 13 of 17 |", 1))
+    errors = check(SUMMARY, report, variants=("sign-position",), readings=("default",))
+    assert len(errors) == 1 and "agreement counts" in errors[0]
+
+
+def test_position_reading_makes_fig5b_monotone_and_agrees_with_most_rows():
+    # Committed numbers (recomputed by the CLI test below): eq. (10)'s sign(q) reading.
+    s = json.loads(SUMMARY.read_text())
+    c5b = s["variants"]["sign-position"]["figures"]["5b"][0]
+    assert c5b["mono_strict"] and c5b["e_last"] < 1e-3
+    np.testing.assert_allclose(c5b["e0"], 5.278, rtol=1e-3)
+    counts = {v: n for v, (n, _, _) in agreement_counts(s).items()}
+    assert set(counts) == set(VARIANTS)
+    assert max(counts, key=counts.get) == "sign-position"
+    assert (counts["sign-position"], counts["tanh"], counts["sign"]) == (12, 11, 9)
+
+
+def test_reproduce_check_cli_passes_for_every_variant():
     out = str(SUMMARY.parent)
     assert main(["--check", "--quiet", "--out", out, "--report", str(REPORT)]) == 0
