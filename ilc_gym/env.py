@@ -1,8 +1,10 @@
 """``TT3000ILC-v0``: tuning the PD-P NILC of the TT3000 as a Gymnasium environment.
 
 Each ``step`` is one full ILC trial (paper eq. 10 closed loop, then the eq. (2)
-learning update). The physics lives in :mod:`ilc_gym.simulator`; this module only
-maps actions to gains (:class:`ilc_gym.gains.GainSpace`), scores trials
+learning update). The physics lives in :mod:`ilc_gym.simulator` (this module makes
+the kernel call of ``ILCSimulator.trial`` on the simulator's arrays, with buffers
+allocated once per env instead of per trial); this module only maps actions to
+gains (:class:`ilc_gym.gains.GainSpace`), scores trials
 (:func:`ilc_gym.reward.trial_reward`) and builds observations. The pieces shared
 with the batched form (:mod:`ilc_gym.vector_env`) are the module-level helpers
 below, so both give the same numbers bit for bit.
@@ -225,6 +227,8 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     gains (Kp, Kv) chosen by the action, then forms u_{l+1} = u_l + A_hat(q_l) c_l
     with the learning gains (Lp, Lv) of the same action (eq. 2). The goal is a small
     and monotonically decreasing tracking error e_l^max = max_t ||q_d(t) - q_l(t)||_2.
+    ``gym.make_vec("TT3000ILC-v0", num_envs=N)`` gives the batched form
+    (:class:`ilc_gym.vector_env.TT3000ILCVectorEnv`, same numbers, one kernel call).
 
     ## Action Space
 
@@ -453,6 +457,8 @@ def render_frame(core: EnvCore, e_hist: list[float], q: np.ndarray | None) -> np
         ax_q.plot(t, core.q_d[:, j], color=color, ls="--", lw=1, label=f"q_d{j + 1}")
         if q is not None:
             ax_q.plot(t, q[:, j], color=color, lw=1, label=f"q{j + 1}")
+    if e_hist:
+        ax_q.set_title(f"trial {len(e_hist) - 1}: e^max = {e_hist[-1]:.3g} rad", fontsize=9)
     ax_q.set_xlabel("t [s]")
     ax_q.set_ylabel("q [rad]")
     ax_q.legend(fontsize=7, loc="upper right")
