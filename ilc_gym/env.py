@@ -40,6 +40,7 @@ __all__ = [
     "gains_to_action",
 ]
 
+_NO_NOISE = np.zeros((0, 4))  # the kernel's "no measurement noise"
 #: Trials per episode unless told otherwise (the paper's runs are 20 to 80 trials).
 DEFAULT_BUDGET = 40
 ACTION_MODES = ("absolute", "increment")
@@ -395,11 +396,12 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         sim, st = core.sim, self._stats
         status = kernel.trial(
             sim.pt, sim.pe, sim.traj, sim.h, sim.x0, self._u, self._w, gains,
-            sim.current_operator, sim.divergence_bound, self._q, self._u_nx, self._w_nx, st,
+            sim.current_operator, sim.divergence_bound, sim.ext, _NO_NOISE, self._q,
+            self._u_nx, self._w_nx, st,
         )  # fmt: skip
         self._u, self._u_nx = self._u_nx, self._u
         self._w, self._w_nx = self._w_nx, self._w
-        e_max, e1, e2, e_rms = st.tolist()
+        e_max, e1, e2, e_rms = st[:4].tolist()
         terminated = status != 0
         ell = self._trial
         reward, mono_step = core.score(e_max, self._e_prev, terminated, ell)

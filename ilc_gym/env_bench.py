@@ -60,6 +60,7 @@ def bench_env(
     u_buf = [np.zeros((n, 2)), np.empty((n, 2))]
     w_buf = [np.zeros((n, 2)), np.empty((n, 2))]
     stats = np.zeros(kernel.N_STATS)
+    no_noise = np.zeros((0, 4))
 
     def raw_kernel() -> None:
         u, u_nx = np.zeros((n, 2)), u_buf[1]
@@ -67,7 +68,7 @@ def bench_env(
         for _ in range(budget):
             kernel.trial(
                 sim.pt, sim.pe, sim.traj, sim.h, sim.x0, u, w, g_env, sim.current_operator,
-                sim.divergence_bound, q, u_nx, w_nx, stats,
+                sim.divergence_bound, sim.ext, no_noise, q, u_nx, w_nx, stats,
             )  # fmt: skip
             u, u_nx = u_nx, u
             w, w_nx = w_nx, w
@@ -131,6 +132,8 @@ def _batch_fns(
     q = np.empty((nb, n, 4))
     stats = np.zeros((nb, kernel.N_STATS))
     status = np.zeros(nb, dtype=np.int64)
+    ext = np.ascontiguousarray(np.broadcast_to(sim.ext, (nb, sim.ext.size)))
+    no_noise_b = np.zeros((nb, 0, 4))
     nxt = [np.empty((nb, n, 2)), np.empty((nb, n, 2))]
 
     def raw_batch() -> None:
@@ -139,7 +142,7 @@ def _batch_fns(
         for _ in range(budget):
             kernel.trial_batch(
                 pt, pe, sim.traj, sim.h, x0, u, w, gb, sim.current_operator,
-                sim.divergence_bound, q, u_nx, w_nx, stats, status,
+                sim.divergence_bound, ext, no_noise_b, q, u_nx, w_nx, stats, status,
             )  # fmt: skip
             u, u_nx = u_nx, u
             w, w_nx = w_nx, w

@@ -15,8 +15,9 @@ Trajectory arrays have shape (2 n - 1, 3, 2): the desired (q, dq, ddq) on the RK
 half-grid. Feedforward arrays have shape (n, 2) on the grid and are interpolated
 linearly between samples (so the half-step value is the mean of its neighbours).
 
-Statistics written per trial (``stats``, length 4): e_max = max_t ||e(t)||_2, the
-per-joint maxima max_t |e_i(t)|, and the RMS of ||e(t)||_2 over the grid.
+Statistics written per trial (``stats``, length 7): e_max = max_t ||e(t)||_2, the
+per-joint maxima max_t |e_i(t)|, the RMS of ||e(t)||_2 over the grid, the peak
+requested torque and the counts of torque- and joint-limit violations.
 """
 
 from __future__ import annotations
@@ -26,9 +27,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["N_STATS", "run_batch", "run_single", "trial", "trial_batch"]
+__all__ = ["NOMINAL_EXT", "N_STATS", "run_batch", "run_single", "trial", "trial_batch"]
 
-N_STATS = 4
+N_STATS = 7
+#: ``ext`` vector of the nominal paper setting: no torque or joint limits, no load.
+NOMINAL_EXT = np.array([np.inf, np.inf, -np.inf, -np.inf, np.inf, np.inf, 0.0, 0.0])
 STATUS_OK = 0
 STATUS_DIVERGED = 1
 
@@ -68,29 +71,50 @@ def _terms(p, q1, q2, v1, v2, c2, s2):
 
 
 @njit(cache=True, inline="always")
-def _accel(pt, pe, q1, q2, v1, v2, d, u1, u2, w1, w2, kp, kv):
-    """Closed-loop joint acceleration of eq. (10) and A_hat(q).
+def _accel(pt, pe, q1, q2, v1, v2, nz, d, u1, u2, w1, w2, kp, kv, ext):
+    """Closed-loop joint acceleration of eq. (10), A_hat(q) and the requested torque.
 
     ``d`` is the desired (q, dq, ddq) at this time (shape (3, 2)); ``u`` the stored
     feedforward and ``w`` an acceleration-level correction applied through A_hat(q)
-    of the current trial (zero unless the eq. (2) reading of L is chosen).
+    of the current trial (zero unless the eq. (2) reading of L is chosen). ``nz`` is
+    the measurement noise on (q, dq) seen by the controller (None-like: length 0).
+    ``ext`` holds the torque limits (saturation), joint limits and load torque.
     """
     c2 = math.cos(q2)
     s2 = math.sin(q2)
     a11, a12, a22, n1, n2 = _terms(pt, q1, q2, v1, v2, c2, s2)  # true plant, eq. (6)
-    h11, h12, h22, m1, m2 = _terms(pe, q1, q2, v1, v2, c2, s2)  # estimated model
+    if nz.shape[0] == 0:
+        y1, y2, z1, z2 = q1, q2, v1, v2
+        h11, h12, h22, m1, m2 = _terms(pe, q1, q2, v1, v2, c2, s2)  # estimated model
+    else:  # the controller sees measured (q, dq) = true + noise
+        y1, y2, z1, z2 = q1 + nz[0], q2 + nz[1], v1 + nz[2], v2 + nz[3]
+        h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, math.cos(y2), math.sin(y2))
     # eq. (3): u_c = A_hat [ddq_d + Kv de + Kp e] + b_hat + D_hat dq + g_hat + f_hat
-    r1 = d[2, 0] + kv * (d[1, 0] - v1) + kp * (d[0, 0] - q1) + w1
-    r2 = d[2, 1] + kv * (d[1, 1] - v2) + kp * (d[0, 1] - q2) + w2
-    f1 = u1 + h11 * r1 + h12 * r2 + m1 - n1
-    f2 = u2 + h12 * r1 + h22 * r2 + m2 - n2
-    # eq. (6) solved for ddq: A ddq = u - n
+    r1 = d[2, 0] + kv * (d[1, 0] - z1) + kp * (d[0, 0] - y1) + w1
+    r2 = d[2, 1] + kv * (d[1, 1] - z2) + kp * (d[0, 1] - y2) + w2
+    ur1 = u1 + h11 * r1 + h12 * r2 + m1  # requested torque u = u_l + u_c
+    ur2 = u2 + h12 * r1 + h22 * r2 + m2
+    # eq. (1): u_i in [-U_i^max, U_i^max] (saturation; U^max = inf by default)
+    f1 = min(max(ur1, -ext[0]), ext[0]) - n1 + ext[6]
+    f2 = min(max(ur2, -ext[1]), ext[1]) - n2 + ext[7]
+    # eq. (6) solved for ddq: A ddq = u - n (+ load torque)
     det = a11 * a22 - a12 * a12
-    return (a22 * f1 - a12 * f2) / det, (a11 * f2 - a12 * f1) / det, h11, h12, h22
+    return (a22 * f1 - a12 * f2) / det, (a11 * f2 - a12 * f1) / det, h11, h12, h22, ur1, ur2
+
+
+@njit(cache=True, inline="always")
+def _diverged(stats, bound):
+    for i in range(4):
+        stats[i] = bound
+    for i in range(4, stats.shape[0]):
+        stats[i] = 0.0
 
 
 @njit(cache=True)
-def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_next, w_next, stats):
+def trial(
+    pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
+    q_out, u_next, w_next, stats,
+):  # fmt: skip
     """One ILC trial: integrate eq. (10), then form the next feedforward, eq. (2).
 
     Args:
@@ -106,9 +130,17 @@ def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_ne
             into ``u_next`` and ``w_next`` = 0.
         bound: a trial whose ||e(t)||_2 exceeds this [rad], or whose state is not
             finite, stops and is reported diverged.
-        q_out: (n, 4) output, the sampled state (q, dq).
+        ext: (8,) torque limits U^max (2) [N m] (inf: none), joint limits Q^min (2)
+            and Q^max (2) [rad] (checked, not enforced) and a load torque (2) [N m]
+            acting on the joints, see :data:`NOMINAL_EXT`.
+        noise: (n, 4) measurement noise on (q, dq) at the grid points, interpolated
+            linearly between them, or shape (0, 4) for none. It enters the feedback
+            and the learning update; e_max is measured on the true state.
+        q_out: (n, 4) output, the sampled (true) state (q, dq).
         u_next, w_next: (n, 2) outputs, the next trial's feedforward.
-        stats: (4,) output: e_max, e_max joint 1, e_max joint 2, e_rms.
+        stats: (7,) output: e_max, e_max joint 1, e_max joint 2, e_rms, the peak
+            requested |u_i| [N m], the number of grid samples with a requested torque
+            beyond U^max, and the number of grid samples outside the joint limits.
 
     Returns:
         0 if the trial completed, 1 if it diverged.
@@ -116,36 +148,50 @@ def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_ne
     n = u.shape[0]
     kp, kv, lp, lv = gains[0], gains[1], gains[2], gains[3]
     q1, q2, v1, v2 = x0[0], x0[1], x0[2], x0[3]
+    noisy = noise.shape[0] != 0
+    nz0 = noise[:0, 0]  # length 0: "no noise" for _accel
+    nzm = np.zeros(4)  # noise at a half step
     e_max = 0.0
     e1_max = 0.0
     e2_max = 0.0
     sq_sum = 0.0
+    u_peak = 0.0
+    n_torque = 0
+    n_joint = 0
     hh = 0.5 * h
     for k in range(n):
         dk = traj[2 * k]
-        a1, a2, h11, h12, h22 = _accel(
-            pt, pe, q1, q2, v1, v2, dk, u[k, 0], u[k, 1], w[k, 0], w[k, 1], kp, kv
+        nzk = noise[k] if noisy else nz0
+        a1, a2, h11, h12, h22, ur1, ur2 = _accel(
+            pt, pe, q1, q2, v1, v2, nzk, dk, u[k, 0], u[k, 1], w[k, 0], w[k, 1], kp, kv, ext
         )
         e1 = dk[0, 0] - q1
         e2 = dk[0, 1] - q2
         en = math.sqrt(e1 * e1 + e2 * e2)
         if not (en <= bound) or not (math.isfinite(a1) and math.isfinite(a2)):
-            stats[0] = bound
-            stats[1] = bound
-            stats[2] = bound
-            stats[3] = bound
+            _diverged(stats, bound)
             return STATUS_DIVERGED
         e_max = max(e_max, en)
         e1_max = max(e1_max, abs(e1))
         e2_max = max(e2_max, abs(e2))
         sq_sum += en * en
+        u_peak = max(u_peak, abs(ur1), abs(ur2))
+        if abs(ur1) > ext[0] or abs(ur2) > ext[1]:
+            n_torque += 1
+        if q1 < ext[2] or q2 < ext[3] or q1 > ext[4] or q2 > ext[5]:
+            n_joint += 1
         q_out[k, 0] = q1
         q_out[k, 1] = q2
         q_out[k, 2] = v1
         q_out[k, 3] = v2
         # eq. (2)/(10): c = e'' + Lv e' + Lp e, with e'' from the dynamics (not differenced)
-        c1 = (dk[2, 0] - a1) + lv * (dk[1, 0] - v1) + lp * e1
-        c2 = (dk[2, 1] - a2) + lv * (dk[1, 1] - v2) + lp * e2
+        # and e, e' as the controller measures them
+        if noisy:
+            c1 = (dk[2, 0] - a1) + lv * (dk[1, 0] - v1 - nzk[2]) + lp * (e1 - nzk[0])
+            c2 = (dk[2, 1] - a2) + lv * (dk[1, 1] - v2 - nzk[3]) + lp * (e2 - nzk[1])
+        else:
+            c1 = (dk[2, 0] - a1) + lv * (dk[1, 0] - v1) + lp * e1
+            c2 = (dk[2, 1] - a2) + lv * (dk[1, 1] - v2) + lp * e2
         ua1 = u[k, 0] + h11 * w[k, 0] + h12 * w[k, 1]  # feedforward actually applied
         ua2 = u[k, 1] + h12 * w[k, 0] + h22 * w[k, 1]
         if current_operator:
@@ -159,10 +205,7 @@ def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_ne
             w_next[k, 0] = 0.0
             w_next[k, 1] = 0.0
         if not (math.isfinite(u_next[k, 0]) and math.isfinite(u_next[k, 1])):
-            stats[0] = bound
-            stats[1] = bound
-            stats[2] = bound
-            stats[3] = bound
+            _diverged(stats, bound)
             return STATUS_DIVERGED
         if k == n - 1:
             break
@@ -173,23 +216,31 @@ def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_ne
         um2 = 0.5 * (u[k, 1] + u[k + 1, 1])
         wm1 = 0.5 * (w[k, 0] + w[k + 1, 0])
         wm2 = 0.5 * (w[k, 1] + w[k + 1, 1])
-        b1, b2, _, _, _ = _accel(
-            pt, pe, q1 + hh * v1, q2 + hh * v2, v1 + hh * a1, v2 + hh * a2,
-            dm, um1, um2, wm1, wm2, kp, kv,
+        if noisy:
+            for j in range(4):
+                nzm[j] = 0.5 * (noise[k, j] + noise[k + 1, j])
+            nzh = nzm
+            nze = noise[k + 1]
+        else:
+            nzh = nz0
+            nze = nz0
+        b1, b2, _, _, _, _, _ = _accel(
+            pt, pe, q1 + hh * v1, q2 + hh * v2, v1 + hh * a1, v2 + hh * a2, nzh,
+            dm, um1, um2, wm1, wm2, kp, kv, ext,
         )  # fmt: skip
         p1 = v1 + hh * a1
         p2 = v2 + hh * a2
-        c1_, c2_, _, _, _ = _accel(
-            pt, pe, q1 + hh * p1, q2 + hh * p2, v1 + hh * b1, v2 + hh * b2,
-            dm, um1, um2, wm1, wm2, kp, kv,
+        c1_, c2_, _, _, _, _, _ = _accel(
+            pt, pe, q1 + hh * p1, q2 + hh * p2, v1 + hh * b1, v2 + hh * b2, nzh,
+            dm, um1, um2, wm1, wm2, kp, kv, ext,
         )  # fmt: skip
         r1 = v1 + hh * b1
         r2 = v2 + hh * b2
         s1 = v1 + h * c1_
         s2 = v2 + h * c2_
-        d1_, d2_, _, _, _ = _accel(
-            pt, pe, q1 + h * r1, q2 + h * r2, s1, s2,
-            de, u[k + 1, 0], u[k + 1, 1], w[k + 1, 0], w[k + 1, 1], kp, kv,
+        d1_, d2_, _, _, _, _, _ = _accel(
+            pt, pe, q1 + h * r1, q2 + h * r2, s1, s2, nze,
+            de, u[k + 1, 0], u[k + 1, 1], w[k + 1, 0], w[k + 1, 1], kp, kv, ext,
         )  # fmt: skip
         q1 += h / 6.0 * (v1 + 2.0 * p1 + 2.0 * r1 + s1)
         q2 += h / 6.0 * (v2 + 2.0 * p2 + 2.0 * r2 + s2)
@@ -199,15 +250,21 @@ def trial(pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_ne
     stats[1] = e1_max
     stats[2] = e2_max
     stats[3] = math.sqrt(sq_sum / n)
+    stats[4] = u_peak
+    stats[5] = n_torque
+    stats[6] = n_joint
     return STATUS_OK
 
 
 @njit(cache=True)
-def run_single(pt, pe, traj, h, x0, u0, schedule, current_operator, bound, e_out, q_hist):
+def run_single(
+    pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist
+):  # fmt: skip
     """A whole learning run: ``schedule.shape[0]`` trials from feedforward ``u0``.
 
-    ``schedule`` (n_trials, 4) gives the gains of each trial. ``e_out``
-    (n_trials, 4) receives each trial's stats; after a divergence the remaining
+    ``schedule`` (n_trials, 4) gives the gains of each trial; ``ext`` as in
+    :func:`trial` (no measurement noise here). ``e_out`` (n_trials, N_STATS)
+    receives each trial's stats; after a divergence the remaining
     rows are set to ``bound``. ``q_hist`` (m, n, 4) receives the sampled state of
     trial l in row ``min(l, m - 1)`` (so m = 1 keeps the last trial only).
 
@@ -220,14 +277,16 @@ def run_single(pt, pe, traj, h, x0, u0, schedule, current_operator, bound, e_out
     w = np.zeros((n, 2))
     u_nx = np.empty((n, 2))
     w_nx = np.empty((n, 2))
+    no_noise = np.zeros((0, 4))
     for ell in range(n_trials):
         row = min(ell, m - 1)
         status = trial(
-            pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound,
-            q_hist[row], u_nx, w_nx, e_out[ell],
+            pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
+            no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
         )  # fmt: skip
         if status != STATUS_OK:
-            e_out[ell:, :] = bound
+            for j in range(ell, n_trials):
+                _diverged(e_out[j], bound)
             return ell
         u, u_nx = u_nx, u
         w, w_nx = w_nx, w
@@ -235,32 +294,36 @@ def run_single(pt, pe, traj, h, x0, u0, schedule, current_operator, bound, e_out
 
 
 @njit(cache=True, parallel=True)
-def run_batch(pt, pe, traj, h, x0, u0, schedules, current_operator, bound, e_out, diverged_at):
+def run_batch(
+    pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at
+):  # fmt: skip
     """``B`` independent learning runs in parallel (``schedules``: (B, n_trials, 4)).
 
     ``pt``/``pe`` are (B, 12) so that every run may have its own plant and model;
-    ``e_out`` is (B, n_trials, 4) and ``diverged_at`` (B,) int64.
+    ``e_out`` is (B, n_trials, N_STATS) and ``diverged_at`` (B,) int64.
     """
     nb = schedules.shape[0]
     n = u0.shape[0]
     for b in prange(nb):
         q_hist = np.empty((1, n, 4))
         diverged_at[b] = run_single(
-            pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator, bound,
+            pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator, bound, ext,
             e_out[b], q_hist,
         )  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
 def trial_batch(
-    pt, pe, traj, h, x0, u, w, gains, current_operator, bound, q_out, u_next, w_next, stats, status
-):
+    pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
+    q_out, u_next, w_next, stats, status,
+):  # fmt: skip
     """One trial for each of ``B`` runs in parallel; every array gains a leading B axis.
 
-    ``x0`` is (B, 4) so that runs may start from different initial states.
+    ``x0`` is (B, 4) and ``ext`` (B, 8) so that runs may start from different initial
+    states and carry different loads; ``noise`` is (B, n, 4) or (B, 0, 4) for none.
     """
     for b in prange(gains.shape[0]):
         status[b] = trial(
             pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator, bound,
-            q_out[b], u_next[b], w_next[b], stats[b],
+            ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
         )  # fmt: skip

@@ -41,6 +41,7 @@ DEFAULT_N_SAMPLES = 1001
 #: A trial whose ||e(t)||_2 passes this many radians is stopped and reported diverged.
 DEFAULT_DIVERGENCE_BOUND = 1.0e3
 MIN_N_SAMPLES = 11
+_NO_NOISE = np.zeros((0, 4))  # the kernel's "no measurement noise"
 #: Where the learning operator L = A_hat(q) is evaluated: on the previous trial's
 #: trajectory q_l (eq. 10, the default) or on the current one q_{l+1} (eq. 2 as printed).
 OPERATOR_POINTS = ("previous", "current")
@@ -54,6 +55,9 @@ class TrialResult:
     e_max_joint: np.ndarray  # [rad] (2,) max_t |e_i(t)|
     e_rms: float  # [rad] RMS over the grid of ||e(t)||_2
     diverged: bool
+    u_peak: float = 0.0  # [N m] peak requested |u_i(t)| (before saturation)
+    n_torque_violations: int = 0  # grid samples with a requested |u_i| > U_i^max
+    n_joint_violations: int = 0  # grid samples with q outside [Q^min, Q^max]
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,10 @@ class ILCResult:
     gains: np.ndarray  # (n_trials, 4) gains used in each trial
     t: np.ndarray  # [s] (n_samples,) the time grid
     q: np.ndarray | None = field(default=None, repr=False)  # (n_trials, n, 4) if recorded
+    #: (n_trials,) peak requested torque and limit-violation counts per trial (kernel only)
+    u_peak: np.ndarray | None = field(default=None, repr=False)
+    n_torque_violations: np.ndarray | None = field(default=None, repr=False)
+    n_joint_violations: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_trials(self) -> int:
@@ -98,6 +106,38 @@ class BatchResult:
     diverged: np.ndarray  # (B,) bool
     diverged_at: np.ndarray  # (B,) int, -1 where none
     gains: np.ndarray  # (B, n_trials, 4)
+    n_torque_violations: np.ndarray | None = None  # (B, n_trials)
+    n_joint_violations: np.ndarray | None = None  # (B, n_trials)
+
+
+def _limits_vector(torque_limits: object, joint_limits: object, load_torque: object) -> np.ndarray:
+    """The kernel's ``ext`` vector from the physical-limit options (eq. 1)."""
+    ext = kernel.NOMINAL_EXT.copy()
+    if torque_limits is not None:
+        u = _finite_array(torque_limits, (2,), "torque_limits")
+        if np.any(u <= 0):
+            raise ValueError(f"torque_limits must be > 0 [N m], got {u.tolist()}")
+        ext[0:2] = u
+    if joint_limits is not None:
+        q = _finite_array(joint_limits, (2, 2), "joint_limits")
+        if np.any(q[:, 0] >= q[:, 1]):
+            raise ValueError(f"joint_limits rows must be (Q_min, Q_max), Q_min < Q_max: {q}")
+        ext[2:4] = q[:, 0]
+        ext[4:6] = q[:, 1]
+    ext[6:8] = _finite_array(load_torque, (2,), "load_torque")
+    return ext
+
+
+def _finite_array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers of shape {shape}, got {value!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return np.ascontiguousarray(a)
 
 
 def _check_int(value: object, name: str, minimum: int) -> int:
@@ -126,6 +166,12 @@ class ILCSimulator:
         divergence_bound: [rad] ||e(t)||_2 above which a trial counts as diverged.
         coulomb_argument: ``"velocity"`` (eq. 7, the default) or ``"position"``
             (eq. 10's Delta f = f(q1, q2, ...) read literally), for plant and model.
+        torque_limits: (U1^max, U2^max) [N m] of eq. (1): the applied torque is
+            saturated there and requests beyond it are counted. Default: none.
+        joint_limits: ((Q1^min, Q1^max), (Q2^min, Q2^max)) [rad] of eq. (1): samples
+            outside are counted (not enforced). Default: none.
+        load_torque: (2,) [N m] constant external torque on the joints (a disturbance
+            the model does not know). Default: zero.
     """
 
     def __init__(
@@ -140,6 +186,9 @@ class ILCSimulator:
         operator: str = "previous",
         divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
         coulomb_argument: str = "velocity",
+        torque_limits: object = None,
+        joint_limits: object = None,
+        load_torque: object = (0.0, 0.0),
     ) -> None:
         if friction not in FRICTION_MODELS:
             raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
@@ -165,6 +214,7 @@ class ILCSimulator:
         self.x0 = np.ascontiguousarray(self.traj[0, :2, :].reshape(4))  # q_l(0) = q_d(0)
         self.pt = self.plant.kernel_params()
         self.pe = self.model.kernel_params()
+        self.ext = _limits_vector(torque_limits, joint_limits, load_torque)
 
     @property
     def current_operator(self) -> bool:
@@ -195,7 +245,7 @@ class ILCSimulator:
         q_hist = np.zeros((n_trials if record else 1, self.n_samples, 4))
         div = kernel.run_single(
             self.pt, self.pe, self.traj, self.h, self.x0, u0, schedule,
-            self.current_operator, self.divergence_bound, e_out, q_hist,
+            self.current_operator, self.divergence_bound, self.ext, e_out, q_hist,
         )  # fmt: skip
         return ILCResult(
             e_max=e_out[:, 0].copy(),
@@ -206,6 +256,9 @@ class ILCSimulator:
             gains=schedule.copy(),
             t=self.t.copy(),
             q=q_hist if record else None,
+            u_peak=e_out[:, 4].copy(),
+            n_torque_violations=e_out[:, 5].astype(np.int64),
+            n_joint_violations=e_out[:, 6].astype(np.int64),
         )
 
     def run_batch(
@@ -237,7 +290,7 @@ class ILCSimulator:
         div = np.full(nb, -1, dtype=np.int64)
         kernel.run_batch(
             pt, pe, self.traj, self.h, self.x0, self.zero_feedforward(), schedules,
-            self.current_operator, self.divergence_bound, e_out, div,
+            self.current_operator, self.divergence_bound, self.ext, e_out, div,
         )  # fmt: skip
         return BatchResult(
             e_max=e_out[..., 0].copy(),
@@ -246,16 +299,28 @@ class ILCSimulator:
             diverged=div >= 0,
             diverged_at=div,
             gains=schedules,
+            n_torque_violations=e_out[..., 5].astype(np.int64),
+            n_joint_violations=e_out[..., 6].astype(np.int64),
         )
 
     # -- single trials (used by the environment) -------------------------------------
     def trial(
-        self, u: np.ndarray, w: np.ndarray, gains: object
+        self,
+        u: np.ndarray,
+        w: np.ndarray,
+        gains: object,
+        *,
+        x0: np.ndarray | None = None,
+        noise: np.ndarray | None = None,
+        model_params: np.ndarray | None = None,
+        ext: np.ndarray | None = None,
     ) -> tuple[TrialResult, np.ndarray, np.ndarray, np.ndarray]:
         """One trial on feedforward ``(u, w)``; returns (result, q, u_next, w_next).
 
         ``q`` is the sampled state (n, 4) of the trial. ``w`` is zero unless
-        ``operator="current"``.
+        ``operator="current"``. Per-trial overrides: the initial state ``x0`` (4,),
+        measurement ``noise`` (n, 4) on (q, dq), the model's kernel parameter vector
+        ``model_params`` (12,) and the limits/load vector ``ext`` (8,).
         """
         g = validate_gains(gains)
         n = self.n_samples
@@ -263,12 +328,19 @@ class ILCSimulator:
         u_nx = np.empty((n, 2))
         w_nx = np.empty((n, 2))
         stats = np.zeros(kernel.N_STATS)
+        x0 = self.x0 if x0 is None else _finite_array(x0, (4,), "x0")
+        noise = _NO_NOISE if noise is None else _finite_array(noise, (n, 4), "noise")
+        pe = self.pe if model_params is None else _finite_array(model_params, (12,), "model")
+        ext = self.ext if ext is None else np.ascontiguousarray(ext, dtype=np.float64)
         status = kernel.trial(
-            self.pt, self.pe, self.traj, self.h, self.x0, self._check_u(u, "u"),
+            self.pt, pe, self.traj, self.h, x0, self._check_u(u, "u"),
             self._check_u(w, "w"), g, self.current_operator, self.divergence_bound,
-            q, u_nx, w_nx, stats,
+            ext, noise, q, u_nx, w_nx, stats,
         )  # fmt: skip
-        res = TrialResult(float(stats[0]), stats[1:3].copy(), float(stats[3]), status != 0)
+        res = TrialResult(
+            float(stats[0]), stats[1:3].copy(), float(stats[3]), status != 0,
+            float(stats[4]), int(stats[5]), int(stats[6]),
+        )  # fmt: skip
         return res, q, u_nx, w_nx
 
     def _check_u(self, u: np.ndarray | None, name: str) -> np.ndarray:
@@ -304,6 +376,9 @@ def run_ilc(
     operator: str = "previous",
     divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
     coulomb_argument: str = "velocity",
+    torque_limits: object = None,
+    joint_limits: object = None,
+    load_torque: object = (0.0, 0.0),
     record: bool = False,
     backend: str = "numba",
 ) -> ILCResult:
@@ -328,6 +403,7 @@ def run_ilc(
         friction=friction, friction_eps=friction_eps, plant=plant, model=model,
         trajectory=trajectory, n_samples=n_samples, operator=operator,
         divergence_bound=divergence_bound, coulomb_argument=coulomb_argument,
+        torque_limits=torque_limits, joint_limits=joint_limits, load_torque=load_torque,
     )  # fmt: skip
     if backend == "numba":
         return sim.run(gains, n_trials, record=record)

@@ -96,6 +96,8 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._pt = np.ascontiguousarray(np.broadcast_to(sim.pt, (nb, sim.pt.size)))
         self._pe = np.ascontiguousarray(np.broadcast_to(sim.pe, (nb, sim.pe.size)))
         self._x0 = np.ascontiguousarray(np.broadcast_to(sim.x0, (nb, 4)))
+        self._ext = np.ascontiguousarray(np.broadcast_to(sim.ext, (nb, sim.ext.size)))
+        self._noise = np.zeros((nb, 0, 4))  # no measurement noise
         self._u = np.zeros((nb, n, 2))
         self._w = np.zeros((nb, n, 2))
         self._u_nx = np.empty((nb, n, 2))
@@ -184,6 +186,8 @@ class TT3000ILCVectorEnv(VectorEnv):
             self._gains,
             sim.current_operator,
             sim.divergence_bound,
+            self._ext,
+            self._noise,
             self._q,
             self._u_nx,
             self._w_nx,

@@ -133,3 +133,72 @@ def test_position_coulomb_reading_is_an_option_and_differs():
     assert abs(pos.e_max[0] - vel.e_max[0]) > 1e-2
     with pytest.raises(ValueError, match="coulomb_argument"):
         run_ilc((0, 0, 0, 0), 1, coulomb_argument="acceleration")
+
+
+def test_torque_saturation_changes_the_run_and_counts_violations():
+    free = run_ilc((1, 8, 2, 8), 3)
+    # the paper's run requests about 1.2 N m; a 0.5 N m limit must saturate
+    assert free.u_peak[0] == pytest.approx(1.18, abs=0.05)
+    np.testing.assert_array_equal(free.n_torque_violations, 0)
+    sat = run_ilc((1, 8, 2, 8), 3, torque_limits=(0.5, 0.5))
+    assert np.all(sat.n_torque_violations > 0)
+    assert sat.e_max[0] > free.e_max[0]
+    # a limit above the peak request changes nothing, bit for bit
+    loose = run_ilc((1, 8, 2, 8), 3, torque_limits=(10.0, 10.0))
+    np.testing.assert_array_equal(loose.e_max, free.e_max)
+
+
+def test_joint_limits_are_counted_not_enforced():
+    # q_d(t) spans [0, 0.5] (joint 1) and [0, 1] (joint 2); a limit of 0.9 rad on joint 2
+    # is crossed every trial while the trajectory itself is unchanged
+    free = run_ilc((1, 8, 2, 8), 2)
+    lim = run_ilc((1, 8, 2, 8), 2, joint_limits=((-1.0, 1.0), (-1.0, 0.9)))
+    np.testing.assert_array_equal(lim.e_max, free.e_max)
+    assert np.all(lim.n_joint_violations > 100)
+    np.testing.assert_array_equal(free.n_joint_violations, 0)
+
+
+def test_load_torque_is_learned_away():
+    # a constant unknown load is repetitive, so ILC removes it like any other mismatch
+    res = run_ilc((1, 8, 2, 8), 40, load_torque=(0.05, -0.05))
+    nominal = run_ilc((1, 8, 2, 8), 1)
+    assert res.e_max[0] > nominal.e_max[0]
+    assert res.e_max[-1] < 1e-4
+
+
+def test_measurement_noise_enters_the_controller_and_zero_noise_is_exact():
+    sim = ILCSimulator()
+    u = sim.zero_feedforward()
+    base, *_ = sim.trial(u, u, (1, 8, 2, 8))
+    zero, *_ = sim.trial(u, u, (1, 8, 2, 8), noise=np.zeros((sim.n_samples, 4)))
+    assert zero.e_max == base.e_max
+    rng = np.random.default_rng(0)
+    noisy, *_ = sim.trial(u, u, (1, 8, 2, 8), noise=1e-3 * rng.standard_normal((sim.n_samples, 4)))
+    assert noisy.e_max != base.e_max
+    assert abs(noisy.e_max - base.e_max) < 0.01  # [rad] small noise, small effect
+
+
+def test_initial_state_offset_and_model_override():
+    sim = ILCSimulator()
+    u = sim.zero_feedforward()
+    base, *_ = sim.trial(u, u, (1, 8, 2, 8))
+    off, q, *_ = sim.trial(u, u, (1, 8, 2, 8), x0=[0.01, 0.0, 0.0, 0.0])
+    assert q[0, 0] == 0.01 and off.e_max >= 0.01
+    same, *_ = sim.trial(u, u, (1, 8, 2, 8), model_params=sim.pe)
+    assert same.e_max == base.e_max
+    perfect, *_ = sim.trial(u, u, (1, 8, 2, 8), model_params=sim.pt)
+    assert perfect.e_max < 1e-8
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"torque_limits": (1.0, -1.0)}, "torque_limits"),
+        ({"torque_limits": (1.0,)}, "torque_limits"),
+        ({"joint_limits": ((1.0, -1.0), (0.0, 1.0))}, "joint_limits"),
+        ({"load_torque": (float("nan"), 0.0)}, "load_torque"),
+    ],
+)
+def test_bad_limit_options_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ILCSimulator(**kwargs)
