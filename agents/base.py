@@ -9,6 +9,25 @@ simulator through :class:`BudgetedSimulator`, which refuses (raises
 
 Scoring a result afterwards (:func:`agents.evaluate.evaluate`) is not charged: it
 is the referee, the same for every method.
+
+Env kwargs reach the simulator tuners as follows (:class:`EnvConfig`):
+
+- **simulator kwargs** (every keyword of :class:`~ilc_gym.simulator.ILCSimulator`:
+  friction, friction_eps, plant, model, trajectory, n_samples, operator,
+  divergence_bound, coulomb_argument, torque_limits, joint_limits, load_torque) build
+  the :class:`BudgetedSimulator`, so heuristic, grid and Optuna search exactly that
+  physics;
+- **reward kwargs** (e_floor, w_mono, rise_cap) and ``budget`` (the horizon) set the
+  shared score;
+- **env-only kwargs** change what an RL agent sees during training but not the
+  simulator tuners' search: the RL interface (action_mode, increment_scale, ...) and
+  the stochastic or safety options (:data:`STOCHASTIC_ENV_KEYS`: mismatch
+  randomization, measurement/initial-state/load noise, terminate_on_limit). The
+  simulator tuners search the nominal, noise-free model; when any of these is active
+  the referee (:func:`agents.evaluate.evaluate`) scores every method's gains on the
+  env itself, so the final numbers are comparable;
+- ``env_id`` (reserved, default ``TT3000ILC-v0``) names the registered env; its
+  registered kwargs (e.g. the vertical arm's plant and model) are the defaults.
 """
 
 from __future__ import annotations
@@ -30,6 +49,7 @@ __all__ = [
     "DEFAULT_HORIZON",
     "ENV_ID",
     "FLOOR_TOL_FACTOR",
+    "STOCHASTIC_ENV_KEYS",
     "BudgetExceeded",
     "BudgetedSimulator",
     "EnvConfig",
@@ -37,6 +57,7 @@ __all__ = [
     "TuningResult",
     "history_summary",
     "monotone_tolerant",
+    "registered_kwargs",
     "result_from_budgeted",
 ]
 
@@ -50,6 +71,13 @@ _REWARD_KEYS = tuple(f.name for f in dataclasses.fields(RewardConfig))
 _ENV_ONLY_KEYS = (
     "action_mode", "render_mode", "increment_scale", "initial_gains", "g_max", "decades",
 )  # fmt: skip
+#: env kwargs (issue 6) the simulator tuners do not model: randomized mismatch, noise,
+#: disturbances and termination on a limit. Only the env (RL training, and the referee
+#: when one is active) sees them; see the module docstring.
+STOCHASTIC_ENV_KEYS = (
+    "mismatch_spread", "mismatch_split", "mismatch_heldout_n", "measurement_noise",
+    "initial_state_noise", "load_torque_noise", "terminate_on_limit",
+)  # fmt: skip
 #: Rises of e_l^max up to this many e_floor are numerical wiggle at the error floor
 #: (the RK4 floor is ~4e-6 rad on the default grid, rises there reach ~1.4e-6 rad).
 FLOOR_TOL_FACTOR = 10.0
@@ -57,17 +85,24 @@ FLOOR_TOL_FACTOR = 10.0
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """The env kwargs of ``TT3000ILC-v0`` split into simulator, reward and horizon."""
+    """Env kwargs split into simulator, reward, horizon and env-only parts.
+
+    ``env_kwargs`` holds the kwargs to pass to ``gym.make(env_id, ...)`` (the env's
+    registered defaults merged under the given ones, ``env_id`` removed).
+    """
 
     sim_kwargs: dict[str, Any]
     reward: RewardConfig
     horizon: int
     env_kwargs: dict[str, Any]
+    env_id: str = ENV_ID
 
     @classmethod
     def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None) -> EnvConfig:
         """Parse env kwargs; unknown keys raise ``ValueError`` naming the key."""
-        kw = dict(env_kwargs or {})
+        given = dict(env_kwargs or {})
+        env_id = given.pop("env_id", ENV_ID)
+        kw = {**registered_kwargs(env_id), **given}
         sim = {k: kw[k] for k in _SIM_KEYS if k in kw}
         reward_kw = {k: kw[k] for k in _REWARD_KEYS if k in kw}
         if "divergence_bound" in sim:
@@ -76,11 +111,32 @@ class EnvConfig:
         horizon = kw.get("budget", DEFAULT_HORIZON)
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"env_kwargs['budget'] must be an integer >= 1, got {horizon!r}")
-        known = set(_SIM_KEYS) | set(_REWARD_KEYS) | set(_ENV_ONLY_KEYS) | {"budget"}
+        known = (
+            set(_SIM_KEYS) | set(_REWARD_KEYS) | set(_ENV_ONLY_KEYS) | set(STOCHASTIC_ENV_KEYS)
+        ) | {"budget"}
         unknown = sorted(set(kw) - known)
         if unknown:
             raise ValueError(f"env_kwargs: unknown key(s) {unknown}")
-        return cls(sim_kwargs=sim, reward=reward, horizon=int(horizon), env_kwargs=kw)
+        return cls(
+            sim_kwargs=sim, reward=reward, horizon=int(horizon), env_kwargs=kw, env_id=env_id
+        )
+
+    @property
+    def stochastic(self) -> dict[str, Any]:
+        """The active env-only options the simulator tuners do not model (empty: none)."""
+        kw = self.env_kwargs
+        out = {}
+        for k in ("measurement_noise", "initial_state_noise", "load_torque_noise"):
+            v = kw.get(k)
+            if v is not None and np.any(np.asarray(v, dtype=np.float64) != 0.0):
+                out[k] = v
+        if kw.get("mismatch_spread", 0.0):
+            for k in ("mismatch_spread", "mismatch_split", "mismatch_heldout_n"):
+                if k in kw:
+                    out[k] = kw[k]
+        if kw.get("terminate_on_limit", False):
+            out["terminate_on_limit"] = kw["terminate_on_limit"]
+        return out
 
     @property
     def floor_tol(self) -> float:
@@ -93,6 +149,18 @@ class EnvConfig:
     def score(self, e_max: np.ndarray, diverged_at: int | None) -> float:
         """The shared score: the env's episode return of this e_l^max history."""
         return episode_return(e_max, diverged_at, self.reward, budget=len(e_max))
+
+
+def registered_kwargs(env_id: str) -> dict[str, Any]:
+    """The kwargs ``env_id`` is registered with (its defaults); ValueError if unknown."""
+    import gymnasium as gym
+
+    import ilc_gym  # noqa: F401  (registers the env ids)
+
+    if not isinstance(env_id, str) or env_id not in gym.registry:
+        ilc_ids = sorted(k for k, s in gym.registry.items() if str(s.entry_point).startswith("ilc"))
+        raise ValueError(f"env_id: unknown env {env_id!r}; ilc_gym registers {ilc_ids}")
+    return dict(gym.registry[env_id].kwargs)
 
 
 def monotone_tolerant(e_max: np.ndarray, tol: float) -> bool:

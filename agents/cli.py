@@ -1,15 +1,25 @@
-"""``ilc-gym tune``: run one tuning policy on TT3000ILC-v0 and write its result JSON."""
+"""``ilc-gym tune``: run one tuning policy on TT3000ILC-v0 (or a variant) and write its result.
+
+Variants: ``--preset NAME`` (see :mod:`agents.presets`) and/or ``--env-kwargs JSON``
+(applied on top); ``"env_id"`` in them selects another registered env.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 from agents.base import Tuner, TuningResult
 
-__all__ = ["METHODS", "main", "make_tuner", "run_tuner"]
+__all__ = [
+    "METHODS",
+    "add_env_arguments",
+    "env_kwargs_from_args",
+    "main",
+    "make_tuner",
+    "run_tuner",
+]
 
 METHODS = ("heuristic", "grid", "optuna-tpe", "optuna-cmaes", "ppo", "sac", "td3")
 
@@ -65,6 +75,33 @@ def run_tuner(
     return res
 
 
+def add_env_arguments(p: argparse.ArgumentParser) -> None:
+    """``--preset`` and ``--env-kwargs``, shared by ``tune`` and ``compare``."""
+    from agents.presets import PRESETS
+
+    p.add_argument(
+        "--preset",
+        default=None,
+        choices=sorted(PRESETS),
+        help="named env variant (agents/presets.py); --env-kwargs apply on top",
+    )
+    p.add_argument(
+        "--env-kwargs", default="{}",
+        help='JSON object of env kwargs, e.g. \'{"friction": "sign"}\'; "env_id" picks the env',
+    )  # fmt: skip
+
+
+def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any]:
+    """The env kwargs of ``--preset`` + ``--env-kwargs``; bad input is an argparse error."""
+    from agents.presets import resolve_env_kwargs
+
+    try:
+        return resolve_env_kwargs(args.preset, args.env_kwargs)
+    except ValueError as exc:
+        p.error(str(exc))
+        raise  # unreachable: p.error exits
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym tune``."""
     p = argparse.ArgumentParser(prog="ilc-gym tune", description=__doc__)
@@ -74,13 +111,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--action-mode", default="absolute", choices=("absolute", "increment"))
     p.add_argument("--storage", default=None, help="Optuna RDB URL (default: SQLite in --out)")
-    p.add_argument(
-        "--env-kwargs", default="{}", help='JSON env kwargs, e.g. \'{"friction": "sign"}\''
-    )
+    add_env_arguments(p)
     args = p.parse_args(argv)
     if args.budget < 1:
         p.error("--budget must be >= 1")
-    env_kwargs = json.loads(args.env_kwargs)
+    env_kwargs = env_kwargs_from_args(p, args)
     from agents.evaluate import evaluate
 
     res = run_tuner(

@@ -13,6 +13,12 @@ Writes to ``--out``:
   ``best_so_far.png`` (best score found vs trials spent, mean over seeds);
 - ``command.txt``: the exact command.
 
+Variants: ``--preset NAME`` (:mod:`agents.presets`) and/or ``--env-kwargs JSON``
+reach every tuner and the evaluation. Generalization to held-out model mismatch
+(:mod:`agents.generalize`): ``--generalize`` after the comparison, or
+``--generalize-from DIR`` on an existing comparison's ``results.json`` (no tuning),
+write ``generalization.{md,csv,json,png}`` to ``--out``.
+
 Method ids: heuristic, grid, optuna-tpe, optuna-cmaes, ppo, sac, td3 and the
 increment-mode agents ppo-inc, sac-inc, td3-inc.
 """
@@ -33,8 +39,9 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.base import TuningResult
-from agents.cli import run_tuner
+from agents.cli import add_env_arguments, env_kwargs_from_args, run_tuner
 from agents.evaluate import evaluate
+from agents.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
 
 __all__ = ["ALL_METHODS", "FULL", "QUICK", "main", "run_comparison"]
 
@@ -221,27 +228,80 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help=f"ILC trials per run (default {FULL['budget']}, quick {QUICK['budget']})",
     )
-    p.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=ALL_METHODS)
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        choices=ALL_METHODS,
+        help="methods (default: all; with --generalize-from: all in results.json)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/compare"))
-    p.add_argument("--env-kwargs", default="{}", help="JSON kwargs of TT3000ILC-v0")
+    add_env_arguments(p)
     p.add_argument("--rl-net-arch", type=int, nargs="+", default=None,
                    help="override the RL policies' hidden layers (e.g. for CI)")  # fmt: skip
+    g = p.add_argument_group("generalization to held-out model mismatch")
+    g.add_argument(
+        "--generalize",
+        action="store_true",
+        help="after the comparison, replay its results on held-out mismatch draws",
+    )
+    g.add_argument(
+        "--generalize-from",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="only replay DIR/results.json (no tuning); output to --out",
+    )
+    g.add_argument(
+        "--spreads",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_SPREADS),
+        help=f"relative mismatch spreads (default {list(DEFAULT_SPREADS)})",
+    )
+    g.add_argument(
+        "--n-draws",
+        type=int,
+        default=DEFAULT_N_DRAWS,
+        help=f"held-out draws per spread (default {DEFAULT_N_DRAWS})",
+    )
     args = p.parse_args(argv)
+    if args.n_draws < 1:
+        p.error("--n-draws must be >= 1")
+    if any(not (0 < s < 1) for s in args.spreads):
+        p.error("--spreads must lie in (0, 1)")
+    if args.generalize_from is not None:
+        t0 = time.perf_counter()
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "command.txt").write_text("ilc-gym compare " + shlex.join(argv) + "\n")
+        try:
+            table = generalize_from(
+                args.generalize_from, args.out, tuple(args.spreads), args.n_draws, args.methods
+            )
+        except ValueError as exc:
+            p.error(str(exc))
+        print(table)
+        print(f"wrote {args.out}/generalization.{{md,csv,json,png}} in "
+              f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
+        return 0
+    methods = args.methods or list(ALL_METHODS)
     preset = QUICK if args.quick else FULL
     budget = args.budget if args.budget is not None else preset["budget"]
     seeds = args.seeds if args.seeds is not None else preset["seeds"]
     if budget < 1:
         p.error("--budget must be >= 1")
-    env_kwargs = json.loads(args.env_kwargs)
+    env_kwargs = env_kwargs_from_args(p, args)
     overrides = (
         None if args.rl_net_arch is None else {"policy_kwargs": {"net_arch": args.rl_net_arch}}
     )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "command.txt").write_text("ilc-gym compare " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
-    rows = run_comparison(args.methods, seeds, budget, args.out, env_kwargs, overrides)
+    rows = run_comparison(methods, seeds, budget, args.out, env_kwargs, overrides)
     table = write_outputs(rows, args.out, budget)
     print(table)
+    if args.generalize:
+        print(generalize_from(args.out, args.out, tuple(args.spreads), args.n_draws))
     print(f"wrote {args.out}/ (table.md, summary.csv, results.json, plots) in "
           f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
     return 0

@@ -4,9 +4,16 @@
 gain schedule (n_trials, 4), or anything with SB3's
 ``predict(obs, deterministic=True)`` (a trained model), and returns the same
 metrics for all of them. Gains and schedules are re-simulated from u_0 = 0; a
-predictor is rolled out for one episode on a fresh ``TT3000ILC-v0`` env
-(``reset(seed=eval_seed)``). Evaluation is deterministic and is not charged to
-any tuner's budget.
+predictor is rolled out for one episode on a fresh env (``env_id``, default
+``TT3000ILC-v0``, ``reset(seed=eval_seed)``). Evaluation is deterministic and is not
+charged to any tuner's budget.
+
+When an env-only stochastic option is active (mismatch randomization, noise, load
+disturbance, termination on a limit; :data:`agents.base.STOCHASTIC_ENV_KEYS`), gains
+and schedules are not re-simulated on the nominal simulator but replayed on the env
+too (absolute action mode, one episode with ``reset(seed=eval_seed)``), so every
+method meets the same draws. The replayed gains pass through the env's float32
+action, i.e. they are exact to ~1e-7 relative.
 """
 
 from __future__ import annotations
@@ -15,9 +22,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.base import ENV_ID, EnvConfig, TuningResult, monotone_tolerant
+from agents.base import EnvConfig, TuningResult, monotone_tolerant
+from ilc_gym.gains import GainSpace
 
-__all__ = ["PolicyPredictor", "evaluate", "rollout_policy"]
+__all__ = ["GainsPolicy", "PolicyPredictor", "evaluate", "rollout_policy"]
 
 
 @runtime_checkable
@@ -25,6 +33,28 @@ class PolicyPredictor(Protocol):
     """SB3's predictor protocol: ``predict(obs, deterministic=True) -> (action, state)``."""
 
     def predict(self, observation: np.ndarray, *args: Any, **kwargs: Any) -> tuple: ...
+
+
+class GainsPolicy:
+    """Constant gains (4,) or a schedule (n, 4) as an absolute-mode predictor.
+
+    Call :meth:`reset` before each episode; each ``predict`` returns the action of the
+    next trial's gains (the last row is held after the schedule ends).
+    """
+
+    def __init__(self, gains: object, space: GainSpace) -> None:
+        g = np.asarray(gains, dtype=np.float64)
+        self.schedule = g[None, :] if g.ndim == 1 else g
+        self.space = space
+        self.ell = 0
+
+    def reset(self) -> None:
+        self.ell = 0
+
+    def predict(self, observation: np.ndarray, *args: Any, **kwargs: Any) -> tuple:
+        g = self.schedule[min(self.ell, len(self.schedule) - 1)]
+        self.ell += 1
+        return self.space.to_action(g), None
 
 
 def rollout_policy(
@@ -41,7 +71,7 @@ def rollout_policy(
     import ilc_gym  # noqa: F401  (registers TT3000ILC-v0)
 
     cfg = EnvConfig.from_env_kwargs(env_kwargs)
-    env = gym.make(ENV_ID, **cfg.env_kwargs)
+    env = gym.make(cfg.env_id, **cfg.env_kwargs)
     try:
         obs, _ = env.reset(seed=eval_seed)
         e_hist: list[float] = []
@@ -98,7 +128,7 @@ def evaluate(
 
     Args:
         result_or_policy: what to score.
-        env_kwargs: kwargs of ``TT3000ILC-v0`` (plant, friction, reward weights, budget).
+        env_kwargs: env kwargs (plant, friction, reward weights, budget, ``env_id``, ...).
         n_trials: trials of the evaluation run (default: the env's ``budget``);
             a schedule must have exactly this many rows.
         eval_seed: reset seed of the rollout env (predictors only).
@@ -121,6 +151,15 @@ def evaluate(
         return _metrics(e, div, g, cfg)
     g = np.asarray(obj, dtype=np.float64)
     if g.ndim == 2 and n_trials is None:
-        cfg = EnvConfig.from_env_kwargs({**kw, "budget": g.shape[0]})
+        kw["budget"] = g.shape[0]
+        cfg = EnvConfig.from_env_kwargs(kw)
+    if cfg.stochastic:  # the env's draws, same as an RL policy meets them
+        space = GainSpace(
+            g_max=float(cfg.env_kwargs.get("g_max", 20.0)),
+            decades=float(cfg.env_kwargs.get("decades", 3.0)),
+        )
+        policy = GainsPolicy(g, space)
+        e, g_applied, div = rollout_policy(policy, {**kw, "action_mode": "absolute"}, eval_seed)
+        return _metrics(e, div, g_applied, cfg)
     res = cfg.make_simulator().run(g, cfg.horizon)
     return _metrics(res.e_max, res.diverged_at, g, cfg)

@@ -161,14 +161,15 @@ class RLTuner:
         env_kwargs = {**dict(env_kwargs or {}), "action_mode": self.action_mode}
         cfg = EnvConfig.from_env_kwargs(env_kwargs)
         # deep copy: SB3 writes into policy_kwargs (e.g. SAC adds use_sde)
-        hp = copy.deepcopy({**load_hyperparams(self.algo), **self.overrides})
+        hp = copy.deepcopy({**load_hyperparams(self.algo, cfg.env_id), **self.overrides})
         policy = hp.pop("policy", "MlpPolicy")
         n_timesteps = min(int(hp.pop("n_timesteps")), int(budget))
         n_envs = min(int(hp.pop("n_envs", 8)), n_timesteps)
         if n_envs < 1:
             raise BudgetExceeded(f"{self.name}: budget {budget} allows no env step")
         kw = _build_kwargs(self.algo, hp, n_timesteps, n_envs)
-        vec = make_sb3_vec_env(n_envs, seed=seed, **env_kwargs)
+        # cfg.env_kwargs: the env id's registered defaults (e.g. the vertical arm) applied
+        vec = make_sb3_vec_env(n_envs, seed=seed, **cfg.env_kwargs)
         model = ALGOS[self.algo](policy, vec, seed=seed, device="cpu", verbose=self.verbose, **kw)
         if self.out_dir is not None:
             formats = ["csv"] + (["tensorboard"] if self.tensorboard else [])
@@ -191,7 +192,9 @@ class RLTuner:
         if self.out_dir is not None:
             model.save(self.out_dir / "model.zip")
             extra["model_path"] = str(self.out_dir / "model.zip")
-        e, schedule, div = rollout_policy(model, cfg.env_kwargs, self.eval_seed)
+        e, schedule, div = rollout_policy(
+            model, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
+        )
         log = [{**ep, "method": self.name} for ep in cb.episodes]
         return TuningResult(
             method=self.name,

@@ -1,5 +1,5 @@
 # PPO on TT3000ILC-v0 (rl-zoo style: one entry per env id). Budget = env steps = ILC trials.
-TT3000ILC-v0:
+TT3000ILC-v0: &tt3000
   n_timesteps: 200000  # capped by the tuner's trial budget
   policy: MlpPolicy
   n_envs: 16           # batched kernel runs per env step
@@ -13,3 +13,5 @@ TT3000ILC-v0:
   clip_range: 0.2
   policy_kwargs:
     net_arch: [64, 64]
+# The vertical arm (issue 6) reuses the TT3000 entry: not tuned separately.
+Vertical2LinkILC-v0: *tt3000

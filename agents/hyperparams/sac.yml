@@ -1,5 +1,5 @@
 # SAC on TT3000ILC-v0 (rl-zoo style). Budget = env steps = ILC trials.
-TT3000ILC-v0:
+TT3000ILC-v0: &tt3000
   n_timesteps: 50000
   policy: MlpPolicy
   n_envs: 8
@@ -13,3 +13,5 @@ TT3000ILC-v0:
   gradient_steps: 2
   policy_kwargs:
     net_arch: [64, 64]
+# The vertical arm (issue 6) reuses the TT3000 entry: not tuned separately.
+Vertical2LinkILC-v0: *tt3000

@@ -1,0 +1,252 @@
+"""Generalization of tuned gains to held-out model mismatch.
+
+Every method's result, tuned on the nominal controller model (Table 1's estimated
+set), is replayed on a fixed held-out set of mismatch draws
+(:func:`ilc_gym.mismatch.heldout_models`: each model parameter scaled by
+1 + spread U(-1, 1), seed :data:`ilc_gym.mismatch.HELDOUT_SEED`), with the plant
+unchanged. Constant gains and RL gain schedules run on the batched kernel
+(``ILCSimulator.run_batch(..., models=(B, 12))``), all draws in one call.
+
+RL results are replayed as their nominal gain schedule, open loop: a closed-loop
+policy could react to the mismatch through its observations, which this replay does
+not credit (re-rolling a saved model on the env with ``mismatch_split="heldout"``
+would). The replay uses the simulator kwargs of each result's env kwargs; env-only
+stochastic options (noise, terminate_on_limit) are not applied, and the held-out
+draw replaces the env's own mismatch randomization.
+
+Per (method, spread), over seeds x draws: final e^max (mean ± std and median), peak
+e^max = max_l e_l^max, the fraction monotone (rises up to the floor tolerance
+allowed), the fraction diverged and the episode return (:mod:`ilc_gym.reward`).
+Spread 0 ("nominal", one draw = the tuned-on model) is the reference row.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from agents.base import EnvConfig, TuningResult, history_summary
+from ilc_gym.mismatch import HELDOUT_SEED, heldout_models
+
+__all__ = [
+    "DEFAULT_N_DRAWS",
+    "DEFAULT_SPREADS",
+    "generalize",
+    "generalize_from",
+    "heldout_kernel_models",
+    "load_results",
+    "summarize",
+    "write_generalization",
+]
+
+DEFAULT_SPREADS = (0.1, 0.2)
+DEFAULT_N_DRAWS = 32
+_METRICS = ("final_e_max", "peak_e_max", "monotone_tol", "diverged", "episode_return")
+
+
+def heldout_kernel_models(
+    cfg: EnvConfig, spread: float, n: int, seed: int = HELDOUT_SEED
+) -> np.ndarray:
+    """(n, 12) kernel vectors of held-out controller models around ``cfg``'s model.
+
+    Spread 0 gives the tuned-on model once (n is ignored), the nominal reference.
+    """
+    model = cfg.make_simulator().model
+    draws = [model.params] if spread == 0 else heldout_models(model.params, spread, n, seed)
+    return np.stack([dataclasses.replace(model, params=p).kernel_params() for p in draws])
+
+
+def _schedule(result: TuningResult, horizon: int) -> np.ndarray:
+    g = np.asarray(result.gains, dtype=np.float64)
+    if g.ndim == 1:
+        return np.repeat(g[None, :], horizon, axis=0)
+    if g.shape[0] != horizon:
+        raise ValueError(f"{result.method}: schedule of {g.shape[0]} rows, horizon {horizon}")
+    return g
+
+
+def generalize(
+    rows: list[dict[str, Any]],
+    spreads: tuple[float, ...] = DEFAULT_SPREADS,
+    n_draws: int = DEFAULT_N_DRAWS,
+    *,
+    heldout_seed: int = HELDOUT_SEED,
+    nominal: bool = True,
+) -> list[dict[str, Any]]:
+    """Replay every result on the held-out draws; one dict per (result, spread, draw).
+
+    ``rows`` are ``{"method", "seed", "result"}`` with ``result`` a
+    :class:`TuningResult` or its dict; ``result.extra["env_kwargs"]`` (set by
+    ``run_tuner``) gives the simulator configuration, default: the nominal env.
+    """
+    runs: list[dict[str, Any]] = []
+    groups: dict[str, list[tuple[dict, TuningResult]]] = {}
+    for r in rows:
+        res = r["result"]
+        res = res if isinstance(res, TuningResult) else TuningResult.from_dict(res)
+        kw = {k: v for k, v in res.extra.get("env_kwargs", {}).items() if k != "action_mode"}
+        groups.setdefault(json.dumps(kw, sort_keys=True), []).append((r, res))
+    levels = ([0.0] if nominal else []) + [float(s) for s in spreads]
+    jobs = [(key, s) for key in groups for s in levels]
+    for key, spread in tqdm(jobs, desc="generalize", unit="batch", file=sys.stderr):
+        cfg = EnvConfig.from_env_kwargs(json.loads(key))
+        sim = cfg.make_simulator()
+        models = heldout_kernel_models(cfg, spread, n_draws, heldout_seed)
+        members = groups[key]
+        nd = models.shape[0]
+        sched = np.concatenate(
+            [np.repeat(_schedule(res, cfg.horizon)[None], nd, axis=0) for _, res in members]
+        )
+        batch = sim.run_batch(sched, cfg.horizon, models=np.tile(models, (len(members), 1)))
+        for b in range(sched.shape[0]):
+            r, res = members[b // nd]
+            div = int(batch.diverged_at[b]) if batch.diverged[b] else None
+            e = batch.e_max[b]
+            h = history_summary(e, div, cfg.floor_tol)
+            runs.append({
+                "method": r["method"], "seed": int(r["seed"]), "spread": spread,
+                "draw": b % nd, "final_e_max": h["final"], "peak_e_max": h["peak"],
+                "monotone": h["monotone"], "monotone_tol": h["monotone_tol"],
+                "diverged": div is not None, "diverged_at": div,
+                "episode_return": cfg.score(e, div),
+            })  # fmt: skip
+    return runs
+
+
+def _ms(a: np.ndarray) -> tuple[float, float]:
+    return float(a.mean()), float(a.std() if np.ptp(a) > 0 else 0.0)
+
+
+def summarize(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (method, spread): mean, std (and median of final e^max) over seeds x draws."""
+    out = []
+    methods = list(dict.fromkeys(r["method"] for r in runs))
+    spreads = sorted({r["spread"] for r in runs})
+    for s in spreads:
+        for m in methods:
+            rs = [r for r in runs if r["method"] == m and r["spread"] == s]
+            if not rs:
+                continue
+            row: dict[str, Any] = {
+                "method": m, "spread": s, "n_runs": len(rs),
+                "n_seeds": len({r["seed"] for r in rs}),
+            }  # fmt: skip
+            for k in _METRICS:
+                a = np.array([float(r[k]) for r in rs])
+                if k in ("monotone_tol", "diverged"):
+                    row[f"frac_{k}"] = float(a.mean())
+                else:
+                    row[f"{k}_mean"], row[f"{k}_std"] = _ms(a)
+            row["final_e_max_median"] = float(np.median([r["final_e_max"] for r in rs]))
+            out.append(row)
+    return out
+
+
+def _spread_label(s: float) -> str:
+    return "nominal (spread 0)" if s == 0 else f"spread {s:g}"
+
+
+def write_generalization(
+    runs: list[dict[str, Any]], out: Path, meta: dict[str, Any]
+) -> tuple[str, list[dict[str, Any]]]:
+    """Write ``generalization.{json,csv,md,png}`` under ``out``; return (table, summary)."""
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(runs)
+    (out / "generalization.json").write_text(
+        json.dumps({"config": meta, "summary": summary, "runs": runs}, indent=1)
+    )
+    with open(out / "generalization.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(summary[0]))
+        w.writeheader()
+        w.writerows(summary)
+    lines = [
+        f"Gains tuned on the nominal model, replayed on {meta['n_draws']} held-out "
+        f"mismatch draws per spread (model parameters x (1 + spread U(-1, 1)), seed "
+        f"{meta['heldout_seed']}); mean ± std over seeds x draws. RL: nominal schedule "
+        f"replayed open loop. Source: {meta['source']}.",
+        "",
+        "| spread | method | runs | final e^max [rad] | median final e^max [rad] "
+        "| peak e^max [rad] | monotone | diverged | episode return |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in summary:
+        lines.append(
+            f"| {r['spread']:g} | {r['method']} | {r['n_runs']} "
+            f"| {r['final_e_max_mean']:.3g} ± {r['final_e_max_std']:.3g} "
+            f"| {r['final_e_max_median']:.3g} "
+            f"| {r['peak_e_max_mean']:.3g} ± {r['peak_e_max_std']:.3g} "
+            f"| {r['frac_monotone_tol']:.2f} | {r['frac_diverged']:.2f} "
+            f"| {r['episode_return_mean']:.4g} ± {r['episode_return_std']:.4g} |"
+        )
+    table = "\n".join(lines) + "\n"
+    (out / "generalization.md").write_text(table)
+    _box_plot(runs, out / "generalization.png")
+    return table, summary
+
+
+def _box_plot(runs: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(dict.fromkeys(r["method"] for r in runs))
+    spreads = sorted({r["spread"] for r in runs if r["spread"] > 0}) or [0.0]
+    fig, axes = plt.subplots(1, len(spreads), figsize=(0.9 * len(methods) * len(spreads) + 2, 3.8),
+                             squeeze=False, sharey=True)  # fmt: skip
+    for ax, s in zip(axes[0], spreads, strict=True):
+        data = [[r["final_e_max"] for r in runs if r["method"] == m and r["spread"] == s]
+                for m in methods]  # fmt: skip
+        ax.boxplot(data, tick_labels=methods, whis=(0, 100))
+        nominal = [[r["final_e_max"] for r in runs if r["method"] == m and r["spread"] == 0]
+                   for m in methods]  # fmt: skip
+        if all(nominal):
+            ax.plot(np.arange(1, len(methods) + 1), [np.median(v) for v in nominal], "rx",
+                    label="nominal model (median over seeds)")  # fmt: skip
+            ax.legend(fontsize=7, loc="upper left")
+        ax.set_yscale("log")
+        ax.set_title(_spread_label(s), fontsize=9)
+        ax.tick_params(axis="x", labelrotation=45, labelsize=7)
+        ax.grid(True, which="both", axis="y", alpha=0.3)
+    axes[0, 0].set_ylabel("final e^max on held-out models [rad]")
+    fig.suptitle("whiskers: min to max over seeds x draws", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def load_results(results_dir: str | Path, methods: list[str] | None = None) -> list[dict]:
+    """The rows of a comparison's ``results.json`` (optionally only ``methods``)."""
+    path = Path(results_dir) / "results.json"
+    if not path.exists():
+        raise ValueError(f"results_dir: no results.json in {results_dir}")
+    rows = json.loads(path.read_text())
+    if methods is not None:
+        unknown = sorted(set(methods) - {r["method"] for r in rows})
+        if unknown:
+            raise ValueError(f"methods: {unknown} not in {path}")
+        rows = [r for r in rows if r["method"] in methods]
+    return rows
+
+
+def generalize_from(
+    results_dir: str | Path,
+    out: str | Path,
+    spreads: tuple[float, ...] = DEFAULT_SPREADS,
+    n_draws: int = DEFAULT_N_DRAWS,
+    methods: list[str] | None = None,
+) -> str:
+    """Read ``results_dir/results.json``, evaluate on held-out draws, write under ``out``."""
+    rows = load_results(results_dir, methods)
+    runs = generalize(rows, spreads, n_draws)
+    meta = {"source": str(results_dir), "spreads": list(spreads), "n_draws": n_draws,
+            "heldout_seed": HELDOUT_SEED}  # fmt: skip
+    table, _ = write_generalization(runs, Path(out), meta)
+    return table
