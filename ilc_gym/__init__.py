@@ -26,19 +26,40 @@ __all__ = [
     "validate_gains",
 ]
 
-# -- Gymnasium registration (import ilc_gym registers TT3000ILC-v0) --------------------
+# -- Gymnasium registration (import ilc_gym registers TT3000ILC-v0, Vertical2LinkILC-v0) --
 import gymnasium as _gym
 
 from ilc_gym.env import DEFAULT_BUDGET, TT3000ILCEnv, gains_to_action
 from ilc_gym.vector_env import TT3000ILCVectorEnv
 
 ENV_ID = "TT3000ILC-v0"
-if ENV_ID not in _gym.registry:
-    _gym.register(
-        id=ENV_ID,
-        entry_point="ilc_gym.env:TT3000ILCEnv",
-        vector_entry_point="ilc_gym.vector_env:TT3000ILCVectorEnv",
-        max_episode_steps=DEFAULT_BUDGET,
-        kwargs={"action_mode": "absolute", "budget": DEFAULT_BUDGET},
-    )
-__all__ += ["ENV_ID", "TT3000ILCEnv", "TT3000ILCVectorEnv", "gains_to_action"]
+#: The vertical 2-link arm with gravity (textbook parameters, see ilc_gym.params),
+#: through the same env class: only the plant and model kwargs differ.
+VERTICAL_ENV_ID = "Vertical2LinkILC-v0"
+ENV_IDS = (ENV_ID, VERTICAL_ENV_ID)
+_ENV_KWARGS = {
+    ENV_ID: {"action_mode": "absolute", "budget": DEFAULT_BUDGET},
+    VERTICAL_ENV_ID: {
+        "action_mode": "absolute",
+        "budget": DEFAULT_BUDGET,
+        "plant": "vertical2link_standard",
+        "model": "vertical2link_estimated",
+    },
+}
+for _id, _kwargs in _ENV_KWARGS.items():
+    if _id not in _gym.registry:
+        _gym.register(
+            id=_id,
+            entry_point="ilc_gym.env:TT3000ILCEnv",
+            vector_entry_point="ilc_gym.vector_env:TT3000ILCVectorEnv",
+            max_episode_steps=DEFAULT_BUDGET,
+            kwargs=_kwargs,
+        )
+__all__ += [
+    "ENV_ID",
+    "ENV_IDS",
+    "VERTICAL_ENV_ID",
+    "TT3000ILCEnv",
+    "TT3000ILCVectorEnv",
+    "gains_to_action",
+]

@@ -1,4 +1,4 @@
-"""``TT3000ILC-v0``: tuning the PD-P NILC of the TT3000 as a Gymnasium environment.
+"""``TT3000ILC-v0`` and ``Vertical2LinkILC-v0``: tuning a PD-P NILC as a Gymnasium environment.
 
 Each ``step`` is one full ILC trial (paper eq. 10 closed loop, then the eq. (2)
 learning update). The physics lives in :mod:`ilc_gym.simulator` (this module makes
@@ -6,8 +6,8 @@ the kernel call of ``ILCSimulator.trial`` on the simulator's arrays, with buffer
 allocated once per env instead of per trial); this module only maps actions to
 gains (:class:`ilc_gym.gains.GainSpace`), scores trials
 (:func:`ilc_gym.reward.trial_reward`) and builds observations. The pieces shared
-with the batched form (:mod:`ilc_gym.vector_env`) are the module-level helpers
-below, so both give the same numbers bit for bit.
+with the batched form (:mod:`ilc_gym.vector_env`) live in :mod:`ilc_gym.env_core`,
+so both give the same numbers bit for bit.
 """
 
 from __future__ import annotations
@@ -20,201 +20,28 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from ilc_gym import kernel
-from ilc_gym.gains import GainSpace, validate_gains
-from ilc_gym.reward import RewardConfig, trial_reward
-from ilc_gym.simulator import (
-    DEFAULT_DIVERGENCE_BOUND,
-    DEFAULT_FRICTION,
-    DEFAULT_FRICTION_EPS,
-    DEFAULT_N_SAMPLES,
-    ILCSimulator,
+from ilc_gym.env_core import (
+    ACTION_MODES,
+    DEFAULT_BUDGET,
+    NO_NOISE,
+    OBS_DIM,
+    OBS_HIGH,
+    OBS_LOW,
+    EnvCore,
+    gains_to_action,
 )
 
 __all__ = [
     "ACTION_MODES",
     "DEFAULT_BUDGET",
+    "OBS_DIM",
     "OBS_HIGH",
     "OBS_LOW",
     "EnvCore",
     "TT3000ILCEnv",
     "gains_to_action",
+    "render_frame",
 ]
-
-_NO_NOISE = np.zeros((0, 4))  # the kernel's "no measurement noise"
-#: Trials per episode unless told otherwise (the paper's runs are 20 to 80 trials).
-DEFAULT_BUDGET = 40
-ACTION_MODES = ("absolute", "increment")
-LOG_E_LOW = -10.0  # [log10 rad] floor of the error features (far below the 1e-6 RK4 floor)
-LOG_E_HIGH = 4.0  # [log10 rad] ceiling of the error features (>= log10 of the default bound)
-OBS_DIM = 10
-OBS_LOW = np.array([LOG_E_LOW] * 3 + [LOG_E_LOW - LOG_E_HIGH] + [-1.0] * 4 + [0.0, 0.0], np.float32)
-OBS_HIGH = np.array(
-    [LOG_E_HIGH] * 3 + [LOG_E_HIGH - LOG_E_LOW] + [1.0] * 4 + [1.0, 1.0], np.float32
-)
-
-
-def gains_to_action(gains: object, gain_space: GainSpace | None = None) -> np.ndarray:
-    """The absolute-mode action (float32, (4,)) whose gains are ``gains`` (Kp, Kv, Lp, Lv).
-
-    A thin wrapper over :meth:`GainSpace.to_action`; with the default space the
-    paper's gains (1, 8, 2, 8) map to about (0.14, 0.74, 0.34, 0.74).
-    """
-    return (GainSpace() if gain_space is None else gain_space).to_action(gains)
-
-
-_E_LOW = 10.0**LOG_E_LOW  # [rad]
-
-
-def _check_positive_int(value: object, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
-class EnvCore:
-    """Configuration and per-trial arithmetic shared by the single and the vector env.
-
-    Holds the simulator, reward weights and gain space built from the env kwargs, and
-    the scalar helpers that turn (state, action) into gains and a finished trial into
-    (reward, observation). Everything returned is a fresh object.
-    """
-
-    def __init__(
-        self,
-        *,
-        action_mode: str = "absolute",
-        budget: int = DEFAULT_BUDGET,
-        friction: str = DEFAULT_FRICTION,
-        friction_eps: float = DEFAULT_FRICTION_EPS,
-        plant: str | dict = "standard",
-        model: str | dict = "estimated",
-        trajectory: str = "paper_eq9",
-        n_samples: int = DEFAULT_N_SAMPLES,
-        operator: str = "previous",
-        divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
-        coulomb_argument: str = "velocity",
-        w_mono: float = 1.0,
-        e_floor: float = 1e-6,
-        rise_cap: float = 10.0,
-        increment_scale: float = 0.1,
-        initial_gains: list[float] | str | None = None,
-        g_max: float = 20.0,
-        decades: float = 3.0,
-    ) -> None:
-        if action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
-        self.action_mode = action_mode
-        self.increment = action_mode == "increment"
-        self.budget = _check_positive_int(budget, "budget")
-        if not (isinstance(increment_scale, (int, float)) and 0 < increment_scale <= 2):
-            raise ValueError(f"increment_scale must be in (0, 2], got {increment_scale!r}")
-        self.increment_scale = float(increment_scale)
-        self.sim = ILCSimulator(
-            friction=friction, friction_eps=friction_eps, plant=plant, model=model,
-            trajectory=trajectory, n_samples=n_samples, operator=operator,
-            divergence_bound=divergence_bound, coulomb_argument=coulomb_argument,
-        )  # fmt: skip
-        self.reward_cfg = RewardConfig(
-            e_floor=e_floor, w_mono=w_mono, rise_cap=rise_cap,
-            divergence_bound=self.sim.divergence_bound,
-        )  # fmt: skip
-        self.space = GainSpace(g_max=g_max, decades=decades)
-        self.random_initial = isinstance(initial_gains, str)
-        if self.random_initial and initial_gains != "random":
-            raise ValueError(
-                f"initial_gains must be 4 gains, 'random' or None, got {initial_gains!r}"
-            )
-        if initial_gains is None:
-            self.initial_coords = np.zeros(4)  # the centre of the action space, ~0.61 each
-        elif not self.random_initial:
-            self.initial_coords = self.coords_of(initial_gains, "initial_gains")
-        self.q_d = np.ascontiguousarray(self.sim.traj[::2, 0, :])  # (n, 2) desired q on the grid
-
-    def coords_of(self, gains: object, parameter: str) -> np.ndarray:
-        """Normalized coordinates (float64, (4,)) of physical gains, validated."""
-        g = validate_gains(gains, parameter=parameter)
-        if np.any(g > self.space.g_max):
-            raise ValueError(f"{parameter} must be <= g_max = {self.space.g_max}, got {g.tolist()}")
-        return self.space.to_action(g).astype(np.float64)
-
-    def start_coords(self, rng: np.random.Generator, options: dict | None) -> np.ndarray:
-        """Gain coordinates at reset: options["gains"], else the configured initial gains."""
-        if options and options.get("gains") is not None:
-            return self.coords_of(options["gains"], 'options["gains"]')
-        if self.random_initial:
-            return rng.uniform(-1.0, 1.0, size=4)
-        return self.initial_coords.copy()
-
-    def next_coords(self, coords: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """Gain coordinates of the coming trial from a validated (finite) float64 action.
-
-        Works row-wise on (4,) or (N, 4): every operation is elementwise and correctly
-        rounded, so a batch gives the same bits as its rows one by one.
-        """
-        a = np.maximum(np.minimum(action, 1.0), -1.0)  # clip; faster than np.clip
-        if self.increment:
-            return np.maximum(np.minimum(coords + self.increment_scale * a, 1.0), -1.0)
-        return a
-
-    def score(
-        self, e: float, e_prev: float | None, diverged: bool, trial: int
-    ) -> tuple[float, bool]:
-        """(reward, monotone step) of trial ``trial`` with e_l^max = ``e``."""
-        remaining = self.budget - trial - 1
-        reward = trial_reward(e, e_prev, diverged, self.reward_cfg, remaining)
-        return reward, (not diverged) and (e_prev is None or e <= e_prev)
-
-    def observe_one(
-        self,
-        out: np.ndarray,
-        e3: np.ndarray,
-        le_prev: float,
-        has_prev: bool,
-        coords: np.ndarray,
-        trials_done: int,
-        monotone: bool,
-    ) -> float:
-        """:meth:`observe` for one trial (``out`` (10,), ``e3`` (3,)), on the single env's
-        hot path: the same operations in the same order, so the same bits. Returns the
-        clipped log10 e_l^max."""
-        le = np.minimum(np.log10(np.maximum(e3, _E_LOW)), LOG_E_HIGH).tolist()
-        d = le[0] - le_prev if has_prev else 0.0
-        c = coords.tolist()
-        frac = min(trials_done / self.budget, 1.0)
-        out[:] = (le[0], le[1], le[2], d, c[0], c[1], c[2], c[3], frac, 1.0 if monotone else 0.0)
-        return le[0]
-
-    def observe_reset(self, out: np.ndarray, coords: np.ndarray) -> None:
-        """Observation before the first trial, written into float32 rows ``out`` (B, 10)."""
-        out[:, 0:4] = 0.0
-        out[:, 4:8] = coords
-        out[:, 8] = 0.0
-        out[:, 9] = 1.0
-
-    def observe(
-        self,
-        out: np.ndarray,
-        e3: np.ndarray,
-        le_prev: np.ndarray,
-        has_prev: np.ndarray,
-        coords: np.ndarray,
-        trials_done: np.ndarray,
-        monotone: np.ndarray,
-    ) -> np.ndarray:
-        """Write the observations (see the env docstring) of B finished trials into ``out``.
-
-        ``e3`` (B, 3) holds e_l^max and the two joint maxima, ``le_prev`` (B,) the
-        clipped log10 e_{l-1}^max (used where ``has_prev``). Returns the clipped logs
-        (B, 3). Only elementwise numpy operations, so a batch gives its rows' bits.
-        """
-        le = np.log10(np.maximum(e3, _E_LOW))  # contiguous input: one code path for any B
-        le = np.minimum(le, LOG_E_HIGH)
-        out[:, 0:3] = le
-        out[:, 3] = np.where(has_prev, le[:, 0] - le_prev, 0.0)
-        out[:, 4:8] = coords
-        out[:, 8] = np.minimum(trials_done / self.budget, 1.0)
-        out[:, 9] = monotone
-        return le
 
 
 class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -230,6 +57,19 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     and monotonically decreasing tracking error e_l^max = max_t ||q_d(t) - q_l(t)||_2.
     ``gym.make_vec("TT3000ILC-v0", num_envs=N)`` gives the batched form
     (:class:`ilc_gym.vector_env.TT3000ILCVectorEnv`, same numbers, one kernel call).
+
+    A second manipulator is registered through the same class:
+    ``Vertical2LinkILC-v0`` is a vertical 2-link arm with gravity
+    (``plant="vertical2link_standard"``, ``model="vertical2link_estimated"``,
+    :mod:`ilc_gym.params`): uniform rods of m = 1 kg, l = 1 m, I = m l^2 / 12,
+    g0 = 9.81 m/s^2, the two-link planar elbow arm of Spong, Hutchinson &
+    Vidyasagar, "Robot Modeling and Control" (2006), sec. 7.4, with viscous
+    (0.2 N m s/rad) and Coulomb (0.1 N m) friction added; its controller model
+    under-estimates the link-2 mass by 10 % and over-estimates Coulomb friction
+    by 30 %. Same spaces, reward, trajectory (eq. 9) and defaults. At the paper's
+    gains (1, 8, 2, 8) e_0 = 0.339 rad, e_2 = 0.347 rad (a rise: not monotone) and
+    e_39 = 2.8e-6 rad (TT3000: 0.0859 and 4.1e-6 rad), so it is a harder tuning
+    problem on the same scale.
 
     ## Action Space
 
@@ -287,19 +127,29 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting State
 
     u_0 = 0, q_l(0) = q_d(0) for every trial. The nominal environment has no
-    randomness: every episode from the same gains gives the same numbers. The only
-    random draw is ``initial_gains="random"``, which starts the increment mode at
-    coordinates uniform in [-1, 1]^4 drawn from ``self.np_random`` (seeded by
-    ``reset(seed=...)``). By default the increment mode starts at the centre of the
+    randomness: every episode from the same gains gives the same numbers. The
+    random draws, all from ``self.np_random`` (seeded by ``reset(seed=...)``) and
+    each off by default, are ``initial_gains="random"`` (the increment mode starts
+    at coordinates uniform in [-1, 1]^4), the controller model (``mismatch_*``), and
+    per trial the initial-state offset, the load torque and the measurement noise
+    (see Arguments). By default the increment mode starts at the centre of the
     action space (coordinates 0, each gain ~0.61); ``reset(options={"gains": g})``
     sets the initial gains of this episode (absolute mode: only shown in the first
-    observation).
+    observation) and ``reset(options={"mismatch_index": k})`` picks member k of the
+    held-out model set (``mismatch_split="heldout"`` only).
 
     ## Episode End
 
-    - ``terminated=True``: the trial diverged (||e(t)||_2 passed ``divergence_bound``
-      or the state stopped being finite). The observation stays finite (errors read
-      as the bound).
+    - ``terminated=True``:
+      - the trial diverged (||e(t)||_2 passed ``divergence_bound`` or the state
+        stopped being finite). The observation stays finite (errors read as the
+        bound); ``info["diverged"]`` is True.
+      - or, with ``torque_limits``/``joint_limits`` set and ``terminate_on_limit``
+        (default True), the trial broke eq. (1) (a real robot could be damaged):
+        a joint sample left [Q^min, Q^max] (``info["limit_violation"] == "joint"``,
+        checked first) or a requested torque passed U^max (``"torque"``). The trial
+        itself completed (its errors are real, the applied torque was saturated);
+        the reward is the divergence penalty ``r_min * (1 + trials left)``.
     - ``truncated=True``: the trial budget is spent (``budget`` trials; the
       registration's ``max_episode_steps`` is the same default, 40).
 
@@ -308,21 +158,62 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    All JSON-serialisable: ``action_mode`` ("absolute" | "increment"), ``budget``
-    (40; change ``max_episode_steps`` with it: ``gym.make(id, budget=80,
-    max_episode_steps=80)``), ``friction`` ("tanh" | "sign"), ``friction_eps``
-    (0.01 rad/s), ``plant`` ("standard") and ``model`` ("estimated") parameter-set
-    names or dicts, ``trajectory`` ("paper_eq9" | "point_to_point"), ``n_samples``
-    (1001), ``operator`` ("previous" | "current"), ``divergence_bound`` (1e3 rad),
-    ``coulomb_argument`` ("velocity" | "position", see :class:`ilc_gym.ILCSimulator`),
-    ``w_mono`` (1), ``e_floor`` (1e-6 rad), ``rise_cap`` (10), ``increment_scale``
-    (0.1), ``initial_gains`` (None | [Kp, Kv, Lp, Lv] | "random"), ``g_max`` (20),
-    ``decades`` (3), ``render_mode`` (None | "rgb_array": e_l^max against trial on
-    a log axis next to the last trial's q against q_d).
+    All JSON-serialisable (``gym.make(id, **kwargs)``, ``EnvSpec.to_json``); a bad
+    value raises ``ValueError`` naming the argument. Every option beyond the paper
+    is off by default, and then the numbers are the nominal ones bit for bit.
+
+    - ``action_mode``: "absolute" (default) | "increment"; ``increment_scale`` (0.1),
+      ``initial_gains`` (None | [Kp, Kv, Lp, Lv] | "random").
+    - ``budget``: trials per episode (40; change ``max_episode_steps`` with it:
+      ``gym.make(id, budget=80, max_episode_steps=80)``).
+    - Simulation: ``friction`` ("tanh" | "sign"), ``friction_eps`` (0.01 rad/s),
+      ``plant`` ("standard") and ``model`` ("estimated") parameter-set names or
+      dicts, ``n_samples`` (1001), ``operator`` ("previous" | "current"),
+      ``divergence_bound`` (1e3 rad), ``coulomb_argument`` ("velocity" |
+      "position"), see :class:`ilc_gym.ILCSimulator`.
+    - ``trajectory``: a name from :data:`ilc_gym.trajectory.TRAJECTORIES`
+      ("paper_eq9", default, eq. 9; "point_to_point", a rest-to-rest quintic move
+      to (0.5, 1) rad) or a list of sampled joint positions (m >= 4, 2) [rad] on a
+      uniform grid over [0, 2 pi] s (clamped cubic spline; q_l(0) = first sample).
+    - Reward: ``w_mono`` (1), ``e_floor`` (1e-6 rad), ``rise_cap`` (10);
+      gain space: ``g_max`` (20), ``decades`` (3).
+    - ``mismatch_spread`` (0.0, in [0, 1)): at every reset the controller model is
+      drawn around ``model`` with each parameter scaled by 1 + spread U(-1, 1)
+      (:func:`ilc_gym.mismatch.draw_model`). ``mismatch_split`` ("train" | "heldout"):
+      "heldout" takes instead one of the fixed set
+      :func:`ilc_gym.mismatch.heldout_models` of ``mismatch_heldout_n`` (20) draws
+      (own seed, never drawn in training), chosen uniformly by ``np_random`` or by
+      ``reset(options={"mismatch_index": k})``.
+    - ``torque_limits`` (None | [U1^max, U2^max] N m) and ``joint_limits`` (None |
+      [[Q1^min, Q1^max], [Q2^min, Q2^max]] rad): eq. (1). The applied torque is
+      saturated at U^max; violations terminate the episode unless
+      ``terminate_on_limit=False`` (True), which only counts them.
+    - ``measurement_noise`` (None | [std_q rad, std_dq rad/s]): Gaussian noise on
+      the (q, dq) the controller sees at every grid point, fresh every trial; it
+      enters the feedback and the learning update, e_l^max is that of the true state.
+    - ``initial_state_noise`` (None | [std_q rad, std_dq rad/s]): a fresh Gaussian
+      offset of the initial state every trial, q_l(0) = q_d(0) + offset.
+    - ``load_torque`` (None | [tau1, tau2] N m): a constant external torque on the
+      joints, unknown to the model; ``load_torque_noise`` (0 | std N m | [std1,
+      std2]): a fresh Gaussian load around it every trial.
+    - ``render_mode`` (None | "rgb_array": e_l^max against trial on a log axis next
+      to the last trial's q against q_d).
 
     ``info`` on every step: ``e_max`` (float, rad), ``e_max_joint`` ((2,) rad),
     ``e_rms`` (float, rad), ``gains`` ((4,) physical Kp, Kv, Lp, Lv used), ``trial``
-    (l), ``monotone`` (no rise so far) and ``diverged``.
+    (l), ``monotone`` (no rise so far) and ``diverged``. Only with the option on
+    (and then on every step; the mismatch keys also in the reset info):
+
+    | key | option | value |
+    |-----|--------|-------|
+    | ``model_scale`` | mismatch | (9,) factors model/base of alpha .. g2 (1 where 0) |
+    | ``mismatch_index`` | heldout | member of the held-out set |
+    | ``limit_violation`` | limits | "joint", "torque" or None, this trial |
+    | ``n_torque_violations``, ``n_joint_violations`` | limits | grid samples this trial |
+    | ``n_torque_violations_total``, ``n_joint_violations_total`` | limits | this episode |
+    | ``u_peak`` | limits | peak requested abs(u_i) [N m] this trial |
+    | ``x0`` | initial_state_noise | (4,) initial (q, dq) of this trial |
+    | ``load_torque`` | load_torque_noise | (2,) load [N m] of this trial |
 
     ```python
     import gymnasium as gym
@@ -333,11 +224,12 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(gains_to_action((1, 8, 2, 8)))
     info["e_max"]  # 0.0859 rad after trial 0
+    env = gym.make("TT3000ILC-v0", mismatch_spread=0.1, torque_limits=[5, 5])
     ```
 
     ## Version History
 
-    - v0: initial version.
+    - v0: initial version (options beyond the paper are all off by default).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -346,18 +238,27 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.core = EnvCore(**kwargs)
-        self.budget = self.core.budget
+        self.core = core = EnvCore(**kwargs)
+        self.budget = core.budget
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
         self._obs = np.zeros(OBS_DIM, np.float32)
         self._le_prev = 0.0
         # trial buffers, allocated once: feedforward (u, w) and its next value ping-pong
-        n = self.core.sim.n_samples
+        sim = core.sim
+        n = sim.n_samples
         self._u, self._u_nx = np.zeros((n, 2)), np.zeros((n, 2))
         self._w, self._w_nx = np.zeros((n, 2)), np.zeros((n, 2))
         self._q = np.zeros((n, 4))
         self._stats = np.zeros(kernel.N_STATS)
+        # per-trial kernel inputs: the simulator's own arrays unless an option varies them
+        self._pe = sim.pe
+        self._x0 = sim.x0.copy() if core.x0_noisy else sim.x0
+        self._ext = sim.ext.copy() if core.load_noisy else sim.ext
+        self._noise = np.zeros((n, 4)) if core.noisy else NO_NOISE
+        self._model_scale = np.ones(9)
+        self._mismatch_index = -1
+        self._n_torque_total = self._n_joint_total = 0
         self._started = False
         self._done = True
 
@@ -366,18 +267,28 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        self._coords = self.core.start_coords(self.np_random, options)
+        core = self.core
+        self._coords = core.start_coords(self.np_random, options)
+        info: dict[str, Any] = {}
+        if core.mismatch:
+            self._pe, self._model_scale, self._mismatch_index = core.draw_model(
+                self.np_random, options
+            )
+            info = self._mismatch_info()
+        elif options and options.get("mismatch_index") is not None:
+            raise ValueError('options["mismatch_index"] needs mismatch_split="heldout"')
         self._u[:] = 0.0  # u_0 = 0
         self._w[:] = 0.0
         self._trial = 0
         self._e_prev: float | None = None
         self._monotone = True
+        self._n_torque_total = self._n_joint_total = 0
         self._done = False
         self._e_hist: list[float] = []
         self._started = True
         self._has_q = False
-        self.core.observe_reset(self._obs[None], self._coords)
-        return self._obs.copy(), {}
+        core.observe_reset(self._obs[None], self._coords)
+        return self._obs.copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
@@ -390,21 +301,29 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         core = self.core
         self._coords = core.next_coords(self._coords, a)
         gains = core.space.to_gains(self._coords)
+        if core.per_trial:  # this trial's disturbances, into the preallocated buffers
+            core.draw_trial(self.np_random, self._x0, self._ext, self._noise)
         # eqs. (10), (2): the kernel call of ILCSimulator.trial on preallocated buffers;
         # its checks are redundant here (gains from GainSpace, (u, w) from the kernel,
         # which stops a trial before anything turns non-finite)
         sim, st = core.sim, self._stats
         status = kernel.trial(
-            sim.pt, sim.pe, sim.traj, sim.h, sim.x0, self._u, self._w, gains,
-            sim.current_operator, sim.divergence_bound, sim.ext, _NO_NOISE, self._q,
+            sim.pt, self._pe, sim.traj, sim.h, self._x0, self._u, self._w, gains,
+            sim.current_operator, sim.divergence_bound, self._ext, self._noise, self._q,
             self._u_nx, self._w_nx, st,
         )  # fmt: skip
         self._u, self._u_nx = self._u_nx, self._u
         self._w, self._w_nx = self._w_nx, self._w
         e_max, e1, e2, e_rms = st[:4].tolist()
-        terminated = status != 0
+        diverged = terminated = status != 0
+        if core.limits:  # eq. (1): counted by the kernel (zero after a divergence)
+            n_torque, n_joint = int(st[5]), int(st[6])
+            reason = core.limit_reason(n_torque, n_joint)
+            self._n_torque_total += n_torque
+            self._n_joint_total += n_joint
+            terminated = diverged or (reason is not None and core.terminate_on_limit)
         ell = self._trial
-        reward, mono_step = core.score(e_max, self._e_prev, terminated, ell)
+        reward, mono_step = core.score(e_max, self._e_prev, diverged, ell, terminated)
         self._monotone = self._monotone and mono_step
         self._le_prev = core.observe_one(
             self._obs, st[:3], self._le_prev, self._e_prev is not None, self._coords, ell + 1,
@@ -424,9 +343,28 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
             "gains": gains,
             "trial": ell,
             "monotone": self._monotone,
-            "diverged": terminated,
+            "diverged": diverged,
         }
+        if core.mismatch:
+            info.update(self._mismatch_info())
+        if core.limits:
+            info["limit_violation"] = reason
+            info["n_torque_violations"] = n_torque
+            info["n_joint_violations"] = n_joint
+            info["n_torque_violations_total"] = self._n_torque_total
+            info["n_joint_violations_total"] = self._n_joint_total
+            info["u_peak"] = float(st[4])
+        if core.x0_noisy:
+            info["x0"] = self._x0.copy()
+        if core.load_noisy:
+            info["load_torque"] = self._ext[6:8].copy()
         return self._obs.copy(), reward, terminated, truncated, info
+
+    def _mismatch_info(self) -> dict[str, Any]:
+        info: dict[str, Any] = {"model_scale": self._model_scale.copy()}
+        if self.core.heldout:
+            info["mismatch_index"] = self._mismatch_index
+        return info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

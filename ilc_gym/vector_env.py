@@ -5,7 +5,8 @@ through the registered ``vector_entry_point``. Each ``step`` runs the N sub-envs
 trials in a single :func:`ilc_gym.kernel.trial_batch` call (numba ``prange`` over
 the runs) and returns the same numbers, bit for bit, as N serial
 :class:`ilc_gym.env.TT3000ILCEnv` (the per-env arithmetic is shared through
-:class:`ilc_gym.env.EnvCore`), and the same obs, rewards, flags and infos as
+:class:`ilc_gym.env_core.EnvCore`, whose random draws are made per sub-env from
+its own generator, in the single env's order), and the same obs, rewards, flags and infos as
 ``gym.make_vec(..., vectorization_mode="sync",
 vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})``.
 
@@ -14,7 +15,9 @@ every step runs a trial in every sub-env, so the batch stays full. A sub-env who
 episode ends in a step is reset in that same step: the returned observation is its
 reset observation, the final observation and info are in ``info["final_obs"]`` and
 ``info["final_info"]`` (masks ``info["_final_obs"]``, ``info["_final_info"]``), and
-its entries of the top-level info keys are masked out (``info["_e_max"][i]`` False).
+its entries of the top-level info keys are masked out (``info["_e_max"][i]`` False),
+except the keys of its reset info (``model_scale`` with mismatch randomization),
+which hold the new episode's values, as ``SyncVectorEnv`` lays them out.
 """
 
 from __future__ import annotations
@@ -29,11 +32,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ilc_gym import kernel
-from ilc_gym.env import OBS_DIM, OBS_HIGH, OBS_LOW, EnvCore, render_frame
+from ilc_gym.env import render_frame
+from ilc_gym.env_core import OBS_DIM, OBS_HIGH, OBS_LOW, EnvCore
 
 __all__ = ["TT3000ILCVectorEnv"]
 
-_INFO_KEYS = ("e_max", "e_max_joint", "e_rms", "gains", "trial", "monotone", "diverged")
+
+def _fill(v: np.ndarray) -> object:
+    """What ``SyncVectorEnv`` leaves in a masked-out info entry: 0, or None for objects."""
+    return None if v.dtype == object else 0
 
 
 class TT3000ILCVectorEnv(VectorEnv):
@@ -50,7 +57,11 @@ class TT3000ILCVectorEnv(VectorEnv):
 
     Spaces, reward, observation and the per-env info keys are those of the single
     env; ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list gives one seed each),
-    and ``reset(options={"gains": g})`` takes (4,) for all or (N, 4) per sub-env.
+    ``reset(options={"gains": g})`` takes (4,) for all or (N, 4) per sub-env, and
+    ``options={"mismatch_index": k}`` an int for all or N ints. Every option of the
+    single env works per sub-env: each has its own controller model (``pe`` (N, 12)),
+    initial state, load (``ext`` (N, 8)) and measurement noise (``(N, n, 4)``,
+    allocated only when ``measurement_noise`` is on).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -97,7 +108,7 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._pe = np.ascontiguousarray(np.broadcast_to(sim.pe, (nb, sim.pe.size)))
         self._x0 = np.ascontiguousarray(np.broadcast_to(sim.x0, (nb, 4)))
         self._ext = np.ascontiguousarray(np.broadcast_to(sim.ext, (nb, sim.ext.size)))
-        self._noise = np.zeros((nb, 0, 4))  # no measurement noise
+        self._noise = np.zeros((nb, n if core.noisy else 0, 4))  # (N, 0, 4): no noise
         self._u = np.zeros((nb, n, 2))
         self._w = np.zeros((nb, n, 2))
         self._u_nx = np.empty((nb, n, 2))
@@ -115,6 +126,10 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._e_hist: list[list[float]] = [[] for _ in range(nb)]
         self._has_q = np.zeros(nb, dtype=bool)
         self._rngs: list[np.random.Generator | None] = [None] * nb
+        self._model_scale = np.ones((nb, 9))
+        self._mismatch_index = np.full(nb, -1, dtype=np.int64)
+        self._n_torque_total = np.zeros(nb, dtype=np.int64)
+        self._n_joint_total = np.zeros(nb, dtype=np.int64)
         self._started = False
 
     # -- reset -----------------------------------------------------------------------
@@ -139,24 +154,60 @@ class TT3000ILCVectorEnv(VectorEnv):
                 raise ValueError(
                     f'options["gains"] must have shape (4,) or ({nb}, 4), got {g.shape}'
                 )
+        index = None if not options else options.get("mismatch_index")
+        if isinstance(index, (list, tuple, np.ndarray)):
+            if len(index) != nb:
+                raise ValueError(
+                    f'options["mismatch_index"] must be an int or {nb} ints, got {len(index)}'
+                )
+            indices = list(index)
+        else:
+            indices = [index] * nb
         for i in range(nb):
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
-            opt = None if gains is None else {"gains": g[i] if per_env else g}
-            self._reset_one(i, opt)
+            opt: dict[str, Any] = {}
+            if gains is not None:
+                opt["gains"] = g[i] if per_env else g
+            if indices[i] is not None:
+                opt["mismatch_index"] = indices[i]
+            self._reset_one(i, opt or None)
         self._started = True
-        return self._obs.copy(), {}
+        return self._obs.copy(), self._reset_info(np.ones(nb, dtype=np.bool_))
 
     def _reset_one(self, i: int, options: dict | None) -> None:
-        self._coords[i] = self.core.start_coords(self._rngs[i], options)
+        core = self.core
+        self._coords[i] = core.start_coords(self._rngs[i], options)
+        if core.mismatch:
+            self._pe[i], self._model_scale[i], self._mismatch_index[i] = core.draw_model(
+                self._rngs[i], options
+            )
+        elif options and options.get("mismatch_index") is not None:
+            raise ValueError('options["mismatch_index"] needs mismatch_split="heldout"')
         self._u[i] = 0.0  # u_0 = 0
         self._w[i] = 0.0
         self._trial[i] = 0
         self._e_prev[i] = None
         self._monotone[i] = True
+        self._n_torque_total[i] = 0
+        self._n_joint_total[i] = 0
         self._e_hist[i] = []
         self._has_q[i] = False
-        self.core.observe_reset(self._obs[i : i + 1], self._coords[i])
+        core.observe_reset(self._obs[i : i + 1], self._coords[i])
+
+    def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
+        """The reset info keys of the sub-envs in ``mask`` (empty unless mismatch is on)."""
+        if not self.core.mismatch:
+            return {}
+        values = {"model_scale": self._model_scale.copy()}
+        if self.core.heldout:
+            values["mismatch_index"] = self._mismatch_index.copy()
+        info: dict[str, Any] = {}
+        for key, v in values.items():
+            v[~mask] = 0
+            info[key] = v
+            info[f"_{key}"] = mask.copy()
+        return info
 
     # -- step ------------------------------------------------------------------------
     def step(
@@ -174,6 +225,9 @@ class TT3000ILCVectorEnv(VectorEnv):
         # (tests/test_vector_env.py checks it, including GainSpace's expm1)
         self._coords = core.next_coords(self._coords, a)
         self._gains = core.space.to_gains(self._coords)
+        if core.per_trial:  # each sub-env's disturbances from its own generator
+            for i in range(nb):
+                core.draw_trial(self._rngs[i], self._x0[i], self._ext[i], self._noise[i])
         sim = core.sim
         kernel.trial_batch(
             self._pt,
@@ -198,14 +252,23 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._w, self._w_nx = self._w_nx, self._w
 
         rewards = np.zeros(nb)
-        terminated = self._status != 0
+        diverged = self._status != 0
+        terminated = diverged
+        if core.limits:  # eq. (1): counted by the kernel (zero after a divergence)
+            n_torque = self._stats[:, 5].astype(np.int64)
+            n_joint = self._stats[:, 6].astype(np.int64)
+            self._n_torque_total += n_torque
+            self._n_joint_total += n_joint
+            if core.terminate_on_limit:
+                terminated = diverged | (n_torque > 0) | (n_joint > 0)
         e_list = self._stats[:, 0].tolist()
-        diverged = terminated.tolist()
+        div_list = diverged.tolist()
+        term_list = terminated.tolist()
         trials = self._trial.tolist()
         e_prev, mono = self._e_prev, self._monotone
         for i in range(nb):
             e = e_list[i]
-            r, mono_step = core.score(e, e_prev[i], diverged[i], trials[i])
+            r, mono_step = core.score(e, e_prev[i], div_list[i], trials[i], term_list[i])
             rewards[i] = r
             mono[i] = mono[i] and mono_step
             e_prev[i] = e
@@ -222,22 +285,26 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._le_prev = le[:, 0]
         truncated = ~terminated & (self._trial >= self.limit)
         done = terminated | truncated
-        any_done = bool(done.any())
-        info = self._infos(monotone, terminated, done, any_done)
-        if any_done:
-            final_obs = np.full(nb, None, dtype=object)
-            for i in np.flatnonzero(done):
-                final_obs[i] = self._obs[i].copy()
-                self._reset_one(int(i), None)
-            info["final_obs"] = final_obs
-            info["_final_obs"] = done.copy()
+        values = self._step_values(monotone, diverged)
+        if not done.any():  # the common case: every sub-env carries on
+            info: dict[str, Any] = {}
+            mask = np.ones(nb, dtype=np.bool_)
+            for key, v in values.items():
+                info[key] = v
+                info[f"_{key}"] = mask.copy()
+            return self._obs.copy(), rewards, terminated, truncated, info
+        final_obs = np.full(nb, None, dtype=object)
+        for i in np.flatnonzero(done):
+            final_obs[i] = self._obs[i].copy()
+            self._reset_one(int(i), None)
+        info = self._infos(values, done)
+        info["final_obs"] = final_obs
+        info["_final_obs"] = done.copy()
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def _infos(
-        self, monotone: np.ndarray, terminated: np.ndarray, done: np.ndarray, any_done: bool
-    ) -> dict[str, Any]:
-        """Per-key arrays with ``_key`` masks, laid out as ``SyncVectorEnv`` lays them."""
-        st = self._stats
+    def _step_values(self, monotone: np.ndarray, diverged: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-key (N, ...) arrays of the step infos, dtypes as ``SyncVectorEnv`` builds them."""
+        st, core = self._stats, self.core
         values = {
             "e_max": st[:, 0].copy(),
             "e_max_joint": st[:, 1:3].copy(),
@@ -245,26 +312,54 @@ class TT3000ILCVectorEnv(VectorEnv):
             "gains": self._gains.copy(),
             "trial": self._trial - 1,
             "monotone": monotone,
-            "diverged": terminated.copy(),
+            "diverged": diverged.copy(),
         }
-        info: dict[str, Any] = {}
-        if not any_done:  # the common case: every sub-env carries on
-            mask = np.ones(self.num_envs, dtype=np.bool_)
-            for key in _INFO_KEYS:
-                info[key] = values[key]
-                info[f"_{key}"] = mask.copy()
-            return info
+        if core.mismatch:
+            values["model_scale"] = self._model_scale.copy()
+            if core.heldout:
+                values["mismatch_index"] = self._mismatch_index.copy()
+        if core.limits:
+            n_torque = st[:, 5].astype(np.int64)
+            n_joint = st[:, 6].astype(np.int64)
+            reason = np.full(self.num_envs, None, dtype=object)
+            reason[n_torque > 0] = "torque"
+            reason[n_joint > 0] = "joint"  # checked first, as EnvCore.limit_reason
+            values["limit_violation"] = reason
+            values["n_torque_violations"] = n_torque
+            values["n_joint_violations"] = n_joint
+            values["n_torque_violations_total"] = self._n_torque_total.copy()
+            values["n_joint_violations_total"] = self._n_joint_total.copy()
+            values["u_peak"] = st[:, 4].copy()
+        if core.x0_noisy:
+            values["x0"] = self._x0.copy()
+        if core.load_noisy:
+            values["load_torque"] = self._ext[:, 6:8].copy()
+        return values
+
+    def _infos(self, values: dict[str, np.ndarray], done: np.ndarray) -> dict[str, Any]:
+        """Infos of a step in which the sub-envs ``done`` ended (and were reset), with
+        ``_key`` masks, laid out as ``SyncVectorEnv`` lays them: live sub-envs' step
+        infos, the reset sub-envs' reset infos, and their step infos in ``final_info``."""
         live = ~done
+        info: dict[str, Any] = {}
         if live.any():
-            for key in _INFO_KEYS:
-                v = values[key].copy()
-                v[done] = 0
+            for key, v in values.items():
+                v = v.copy()
+                v[done] = _fill(v)
                 info[key] = v
                 info[f"_{key}"] = live.copy()
+        for key, v in self._reset_info(done).items():
+            if key.startswith("_"):
+                continue
+            if key in info:
+                info[key][done] = v[done]
+                info[f"_{key}"] = live | done
+            else:
+                info[key] = v
+                info[f"_{key}"] = done.copy()
         final: dict[str, Any] = {}
-        for key in _INFO_KEYS:
-            v = values[key]
-            v[live] = 0
+        for key, v in values.items():
+            v[live] = _fill(v)
             final[key] = v
             final[f"_{key}"] = done.copy()
         info["final_info"] = final

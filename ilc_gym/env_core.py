@@ -1,0 +1,378 @@
+"""Configuration and per-trial arithmetic shared by the single and the batched ILC env.
+
+:class:`EnvCore` is built from the env kwargs (see :class:`ilc_gym.env.TT3000ILCEnv`,
+"Arguments") and holds the simulator, the reward weights, the gain space and the
+options beyond the paper (mismatch randomization, eq. (1) limits, noise and
+disturbances). Both :class:`ilc_gym.env.TT3000ILCEnv` and
+:class:`ilc_gym.vector_env.TT3000ILCVectorEnv` call the same methods, row by row
+where randomness is drawn, so that a batch gives its serial envs' numbers bit for bit.
+
+Random draws, all from the sub-env's own seeded generator and in this order:
+at reset the random initial gains (``initial_gains="random"``), then the controller
+model (mismatch); at every step, before the trial, the initial-state offset, the load
+torque and then the measurement noise. An option that is off draws nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ilc_gym.gains import GainSpace, validate_gains
+from ilc_gym.mismatch import draw_model, heldout_models
+from ilc_gym.reward import RewardConfig, trial_reward
+from ilc_gym.simulator import (
+    DEFAULT_DIVERGENCE_BOUND,
+    DEFAULT_FRICTION,
+    DEFAULT_FRICTION_EPS,
+    DEFAULT_N_SAMPLES,
+    ILCSimulator,
+)
+from ilc_gym.trajectory import TRAJECTORIES, DesiredTrajectory, get_trajectory
+
+__all__ = [
+    "ACTION_MODES",
+    "DEFAULT_BUDGET",
+    "DEFAULT_HELDOUT_N",
+    "MISMATCH_SPLITS",
+    "OBS_DIM",
+    "OBS_HIGH",
+    "OBS_LOW",
+    "EnvCore",
+    "gains_to_action",
+]
+
+NO_NOISE = np.zeros((0, 4))  # the kernel's "no measurement noise"
+#: Trials per episode unless told otherwise (the paper's runs are 20 to 80 trials).
+DEFAULT_BUDGET = 40
+ACTION_MODES = ("absolute", "increment")
+#: ``mismatch_split``: fresh draws from the env's RNG, or the fixed held-out set.
+MISMATCH_SPLITS = ("train", "heldout")
+#: Size of the held-out mismatch set unless ``mismatch_heldout_n`` says otherwise.
+DEFAULT_HELDOUT_N = 20
+LOG_E_LOW = -10.0  # [log10 rad] floor of the error features (far below the 1e-6 RK4 floor)
+LOG_E_HIGH = 4.0  # [log10 rad] ceiling of the error features (>= log10 of the default bound)
+OBS_DIM = 10
+OBS_LOW = np.array([LOG_E_LOW] * 3 + [LOG_E_LOW - LOG_E_HIGH] + [-1.0] * 4 + [0.0, 0.0], np.float32)
+OBS_HIGH = np.array(
+    [LOG_E_HIGH] * 3 + [LOG_E_HIGH - LOG_E_LOW] + [1.0] * 4 + [1.0, 1.0], np.float32
+)
+_E_LOW = 10.0**LOG_E_LOW  # [rad]
+
+
+def gains_to_action(gains: object, gain_space: GainSpace | None = None) -> np.ndarray:
+    """The absolute-mode action (float32, (4,)) whose gains are ``gains`` (Kp, Kv, Lp, Lv).
+
+    A thin wrapper over :meth:`GainSpace.to_action`; with the default space the
+    paper's gains (1, 8, 2, 8) map to about (0.14, 0.74, 0.34, 0.74).
+    """
+    return (GainSpace() if gain_space is None else gain_space).to_action(gains)
+
+
+def _check_positive_int(value: object, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _std_pair(value: object, name: str, scalar_ok: bool = False) -> np.ndarray | None:
+    """A validated (2,) array of standard deviations >= 0, or None when off (None/zeros)."""
+    if value is None:
+        return None
+    if scalar_ok and isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value, value]
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+        what = "a number >= 0 or " if scalar_ok else ""
+        raise ValueError(f"{name} must be {what}two finite numbers >= 0, got {value!r}")
+    return a if np.any(a > 0) else None
+
+
+def _resolve_trajectory(spec: object) -> DesiredTrajectory:
+    """A name from :data:`ilc_gym.trajectory.TRAJECTORIES` or sampled positions (m, 2)."""
+    if not isinstance(spec, (str, list, tuple, np.ndarray)):
+        raise ValueError(
+            f"trajectory must be a name in {sorted(TRAJECTORIES)} or positions (m, 2) [rad], "
+            f"got {type(spec).__name__}"
+        )
+    try:
+        return get_trajectory(spec)
+    except (TypeError, ValueError) as exc:
+        msg = str(exc)
+        raise ValueError(msg if msg.startswith("trajectory") else f"trajectory: {msg}") from None
+
+
+class EnvCore:
+    """Configuration and per-trial arithmetic shared by the single and the vector env.
+
+    Holds the simulator, reward weights and gain space built from the env kwargs, and
+    the scalar helpers that turn (state, action) into gains and a finished trial into
+    (reward, observation). Everything returned is a fresh object.
+    """
+
+    def __init__(
+        self,
+        *,
+        action_mode: str = "absolute",
+        budget: int = DEFAULT_BUDGET,
+        friction: str = DEFAULT_FRICTION,
+        friction_eps: float = DEFAULT_FRICTION_EPS,
+        plant: str | dict = "standard",
+        model: str | dict = "estimated",
+        trajectory: str | list = "paper_eq9",
+        n_samples: int = DEFAULT_N_SAMPLES,
+        operator: str = "previous",
+        divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
+        coulomb_argument: str = "velocity",
+        w_mono: float = 1.0,
+        e_floor: float = 1e-6,
+        rise_cap: float = 10.0,
+        increment_scale: float = 0.1,
+        initial_gains: list[float] | str | None = None,
+        g_max: float = 20.0,
+        decades: float = 3.0,
+        mismatch_spread: float = 0.0,
+        mismatch_split: str = "train",
+        mismatch_heldout_n: int = DEFAULT_HELDOUT_N,
+        torque_limits: list[float] | None = None,
+        joint_limits: list[list[float]] | None = None,
+        terminate_on_limit: bool = True,
+        measurement_noise: list[float] | None = None,
+        initial_state_noise: list[float] | None = None,
+        load_torque: list[float] | None = None,
+        load_torque_noise: float | list[float] = 0.0,
+    ) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        self.action_mode = action_mode
+        self.increment = action_mode == "increment"
+        self.budget = _check_positive_int(budget, "budget")
+        if not (isinstance(increment_scale, (int, float)) and 0 < increment_scale <= 2):
+            raise ValueError(f"increment_scale must be in (0, 2], got {increment_scale!r}")
+        self.increment_scale = float(increment_scale)
+        if not isinstance(terminate_on_limit, (bool, np.bool_)):
+            raise ValueError(f"terminate_on_limit must be a bool, got {terminate_on_limit!r}")
+        self.terminate_on_limit = bool(terminate_on_limit)
+        self.sim = ILCSimulator(
+            friction=friction, friction_eps=friction_eps, plant=plant, model=model,
+            trajectory=_resolve_trajectory(trajectory), n_samples=n_samples,
+            operator=operator, divergence_bound=divergence_bound,
+            coulomb_argument=coulomb_argument, torque_limits=torque_limits,
+            joint_limits=joint_limits,
+            load_torque=(0.0, 0.0) if load_torque is None else load_torque,
+        )  # fmt: skip
+        self.reward_cfg = RewardConfig(
+            e_floor=e_floor, w_mono=w_mono, rise_cap=rise_cap,
+            divergence_bound=self.sim.divergence_bound,
+        )  # fmt: skip
+        self.space = GainSpace(g_max=g_max, decades=decades)
+        self.random_initial = isinstance(initial_gains, str)
+        if self.random_initial and initial_gains != "random":
+            raise ValueError(
+                f"initial_gains must be 4 gains, 'random' or None, got {initial_gains!r}"
+            )
+        if initial_gains is None:
+            self.initial_coords = np.zeros(4)  # the centre of the action space, ~0.61 each
+        elif not self.random_initial:
+            self.initial_coords = self.coords_of(initial_gains, "initial_gains")
+        self.q_d = np.ascontiguousarray(self.sim.traj[::2, 0, :])  # (n, 2) desired q on the grid
+        self._init_mismatch(mismatch_spread, mismatch_split, mismatch_heldout_n)
+        # eq. (1) limits: on if either is given (the kernel saturates and counts)
+        self.limits = torque_limits is not None or joint_limits is not None
+        self._init_noise(measurement_noise, initial_state_noise, load_torque_noise)
+
+    # -- options beyond the paper -------------------------------------------------------
+    def _init_mismatch(self, spread: object, split: object, n_heldout: object) -> None:
+        if not (
+            isinstance(spread, (int, float))
+            and not isinstance(spread, bool)
+            and math.isfinite(spread)
+            and 0 <= spread < 1
+        ):
+            raise ValueError(f"mismatch_spread must be a number in [0, 1), got {spread!r}")
+        if split not in MISMATCH_SPLITS:
+            raise ValueError(f"mismatch_split must be one of {MISMATCH_SPLITS}, got {split!r}")
+        self.mismatch_spread = float(spread)
+        self.mismatch_split = split
+        self.heldout = split == "heldout"
+        self.mismatch_heldout_n = _check_positive_int(n_heldout, "mismatch_heldout_n")
+        #: a controller model is drawn at every reset
+        self.mismatch = self.heldout or self.mismatch_spread > 0.0
+        self.base_model = self.sim.model.params
+        if self.heldout:
+            models = heldout_models(self.base_model, self.mismatch_spread, self.mismatch_heldout_n)
+            self.heldout_pe = np.stack([self._kernel_vector(p) for p in models])
+            self.heldout_scale = np.stack([self._scale(p) for p in models])
+
+    def _kernel_vector(self, params: object) -> np.ndarray:
+        # the simulator's model with other parameters: same friction model and codes
+        return dataclasses.replace(self.sim.model, params=params).kernel_params()
+
+    def _scale(self, params: object) -> np.ndarray:
+        """The 9 factors drawn/base (1 where the base parameter is 0, e.g. no gravity)."""
+        base = self.base_model.as_array()
+        return np.divide(params.as_array(), base, out=np.ones(9), where=base != 0)
+
+    def _init_noise(self, measurement: object, initial: object, load: object) -> None:
+        m = _std_pair(measurement, "measurement_noise")
+        x = _std_pair(initial, "initial_state_noise")
+        ld = _std_pair(load, "load_torque_noise", scalar_ok=True)
+        self.noisy = m is not None  # measurement noise on (q, dq)
+        self.x0_noisy = x is not None
+        self.load_noisy = ld is not None
+        # std per kernel column: (q1, q2, dq1, dq2)
+        self.noise_std = None if m is None else np.array([m[0], m[0], m[1], m[1]])
+        self.x0_std = None if x is None else np.array([x[0], x[0], x[1], x[1]])
+        self.load_std = ld
+        self.per_trial = self.noisy or self.x0_noisy or self.load_noisy
+
+    def draw_model(
+        self, rng: np.random.Generator, options: dict | None
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """The controller model of a new episode: (kernel vector (12,), scale (9,), index).
+
+        ``"train"``: drawn around the base model with :func:`ilc_gym.mismatch.draw_model`
+        (index -1). ``"heldout"``: member ``options["mismatch_index"]`` of the fixed
+        held-out set, else one drawn uniformly by ``rng``.
+        """
+        index = None if not options else options.get("mismatch_index")
+        if not self.heldout:
+            if index is not None:
+                raise ValueError('options["mismatch_index"] needs mismatch_split="heldout"')
+            drawn = draw_model(self.base_model, self.mismatch_spread, rng)
+            return self._kernel_vector(drawn), self._scale(drawn), -1
+        if index is None:
+            k = int(rng.integers(self.mismatch_heldout_n))
+        elif (
+            isinstance(index, bool)
+            or not isinstance(index, (int, np.integer))
+            or not 0 <= index < self.mismatch_heldout_n
+        ):
+            raise ValueError(
+                f'options["mismatch_index"] must be an integer in [0, {self.mismatch_heldout_n}),'
+                f" got {index!r}"
+            )
+        else:
+            k = int(index)
+        return self.heldout_pe[k].copy(), self.heldout_scale[k].copy(), k
+
+    def draw_trial(
+        self, rng: np.random.Generator, x0: np.ndarray, ext: np.ndarray, noise: np.ndarray
+    ) -> None:
+        """Draw one trial's disturbances into the sub-env's buffers (in place).
+
+        ``x0`` (4,) initial state, ``ext`` (8,) limits/load vector, ``noise`` (n, 4)
+        measurement noise; only the options that are on are drawn (in this order).
+        """
+        sim = self.sim
+        if self.x0_noisy:  # a non-repeating initial-state offset: x0 = q_d(0) + offset
+            x0[:] = sim.x0 + self.x0_std * rng.standard_normal(4)
+        if self.load_noisy:  # trial-to-trial random load torque around load_torque
+            ext[6:8] = sim.ext[6:8] + self.load_std * rng.standard_normal(2)
+        if self.noisy:  # fresh Gaussian noise on (q, dq) at every grid point
+            rng.standard_normal(out=noise)
+            noise *= self.noise_std
+
+    def limit_reason(self, n_torque: int, n_joint: int) -> str | None:
+        """Why a trial broke eq. (1): "joint" (checked first), "torque", or None."""
+        if n_joint:
+            return "joint"
+        if n_torque:
+            return "torque"
+        return None
+
+    # -- gains, reward, observation ---------------------------------------------------------
+    def coords_of(self, gains: object, parameter: str) -> np.ndarray:
+        """Normalized coordinates (float64, (4,)) of physical gains, validated."""
+        g = validate_gains(gains, parameter=parameter)
+        if np.any(g > self.space.g_max):
+            raise ValueError(f"{parameter} must be <= g_max = {self.space.g_max}, got {g.tolist()}")
+        return self.space.to_action(g).astype(np.float64)
+
+    def start_coords(self, rng: np.random.Generator, options: dict | None) -> np.ndarray:
+        """Gain coordinates at reset: options["gains"], else the configured initial gains."""
+        if options and options.get("gains") is not None:
+            return self.coords_of(options["gains"], 'options["gains"]')
+        if self.random_initial:
+            return rng.uniform(-1.0, 1.0, size=4)
+        return self.initial_coords.copy()
+
+    def next_coords(self, coords: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """Gain coordinates of the coming trial from a validated (finite) float64 action.
+
+        Works row-wise on (4,) or (N, 4): every operation is elementwise and correctly
+        rounded, so a batch gives the same bits as its rows one by one.
+        """
+        a = np.maximum(np.minimum(action, 1.0), -1.0)  # clip; faster than np.clip
+        if self.increment:
+            return np.maximum(np.minimum(coords + self.increment_scale * a, 1.0), -1.0)
+        return a
+
+    def score(
+        self, e: float, e_prev: float | None, diverged: bool, trial: int, failed: bool = False
+    ) -> tuple[float, bool]:
+        """(reward, monotone step) of trial ``trial`` with e_l^max = ``e``.
+
+        ``failed`` (a terminating limit violation) earns the divergence penalty, as a
+        divergence does; the monotone flag still follows the trial's errors.
+        """
+        remaining = self.budget - trial - 1
+        reward = trial_reward(e, e_prev, diverged or failed, self.reward_cfg, remaining)
+        return reward, (not diverged) and (e_prev is None or e <= e_prev)
+
+    def observe_one(
+        self,
+        out: np.ndarray,
+        e3: np.ndarray,
+        le_prev: float,
+        has_prev: bool,
+        coords: np.ndarray,
+        trials_done: int,
+        monotone: bool,
+    ) -> float:
+        """:meth:`observe` for one trial (``out`` (10,), ``e3`` (3,)), on the single env's
+        hot path: the same operations in the same order, so the same bits. Returns the
+        clipped log10 e_l^max."""
+        le = np.minimum(np.log10(np.maximum(e3, _E_LOW)), LOG_E_HIGH).tolist()
+        d = le[0] - le_prev if has_prev else 0.0
+        c = coords.tolist()
+        frac = min(trials_done / self.budget, 1.0)
+        out[:] = (le[0], le[1], le[2], d, c[0], c[1], c[2], c[3], frac, 1.0 if monotone else 0.0)
+        return le[0]
+
+    def observe_reset(self, out: np.ndarray, coords: np.ndarray) -> None:
+        """Observation before the first trial, written into float32 rows ``out`` (B, 10)."""
+        out[:, 0:4] = 0.0
+        out[:, 4:8] = coords
+        out[:, 8] = 0.0
+        out[:, 9] = 1.0
+
+    def observe(
+        self,
+        out: np.ndarray,
+        e3: np.ndarray,
+        le_prev: np.ndarray,
+        has_prev: np.ndarray,
+        coords: np.ndarray,
+        trials_done: np.ndarray,
+        monotone: np.ndarray,
+    ) -> np.ndarray:
+        """Write the observations (see the env docstring) of B finished trials into ``out``.
+
+        ``e3`` (B, 3) holds e_l^max and the two joint maxima, ``le_prev`` (B,) the
+        clipped log10 e_{l-1}^max (used where ``has_prev``). Returns the clipped logs
+        (B, 3). Only elementwise numpy operations, so a batch gives its rows' bits.
+        """
+        le = np.log10(np.maximum(e3, _E_LOW))  # contiguous input: one code path for any B
+        le = np.minimum(le, LOG_E_HIGH)
+        out[:, 0:3] = le
+        out[:, 3] = np.where(has_prev, le[:, 0] - le_prev, 0.0)
+        out[:, 4:8] = coords
+        out[:, 8] = np.minimum(trials_done / self.budget, 1.0)
+        out[:, 9] = monotone
+        return le
