@@ -1,4 +1,5 @@
-"""The contract of TT3000ILC-v0 (issue 3): API checks, determinism, errors, reward, budget."""
+"""The contract of TT3000ILC-v0 and Vertical2LinkILC-v0: API checks, determinism, errors,
+reward, budget. The tests taking ``env_id`` run for every registered id."""
 
 import math
 import subprocess
@@ -10,14 +11,20 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.error import ResetNeeded
-from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.env_checker import check_env, data_equivalence
 
 import ilc_gym
-from ilc_gym import ENV_ID, PAPER_GAINS, run_ilc
+from ilc_gym import ENV_ID, ENV_IDS, PAPER_GAINS, run_ilc
 from ilc_gym.env import OBS_HIGH, OBS_LOW, TT3000ILCEnv, gains_to_action
 from ilc_gym.reward import RewardConfig, episode_return, trial_reward
 
 gym.register_envs(ilc_gym)
+each_env = pytest.mark.parametrize("env_id", ENV_IDS)
+
+
+def make_raw(env_id: str, **kwargs) -> TT3000ILCEnv:
+    """The unwrapped env of ``env_id`` with the registered kwargs plus ``kwargs``."""
+    return TT3000ILCEnv(**{**gym.spec(env_id).kwargs, **kwargs})
 
 
 def constant_episode(env: gym.Env, gains, seed: int = 0):
@@ -38,21 +45,33 @@ def constant_episode(env: gym.Env, gains, seed: int = 0):
 # -- API checkers ------------------------------------------------------------------------
 @pytest.mark.parametrize(
     "kwargs",
-    [{}, {"action_mode": "increment", "initial_gains": "random"}],
-    ids=["absolute", "increment-random-start"],
+    [
+        {},
+        {"action_mode": "increment", "initial_gains": "random"},
+        {
+            "mismatch_spread": 0.1,
+            "torque_limits": [30, 30],
+            "measurement_noise": [1e-5, 1e-4],
+            "initial_state_noise": [1e-4, 1e-4],
+            "load_torque_noise": 0.01,
+        },
+    ],
+    ids=["absolute", "increment-random-start", "all-random-options"],
 )
-def test_gymnasium_check_env_passes_without_warnings(kwargs):
-    env = gym.make(ENV_ID, **kwargs)
+@each_env
+def test_gymnasium_check_env_passes_without_warnings(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)  # also renders every declared mode and closes twice
     env.close()
 
 
-def test_registration_works_in_a_fresh_interpreter_with_json_spec():
+@each_env
+def test_registration_works_in_a_fresh_interpreter_with_json_spec(env_id):
     code = (
         "import gymnasium as gym\n"
-        "env = gym.make('ilc_gym:TT3000ILC-v0')\n"
+        f"env = gym.make('ilc_gym:{env_id}')\n"
         "assert env.spec.max_episode_steps == 40, env.spec.max_episode_steps\n"
         "env.spec.to_json()\n"
         "obs, info = env.reset(seed=0)\n"
@@ -66,23 +85,36 @@ def test_registration_works_in_a_fresh_interpreter_with_json_spec():
 
 
 # -- determinism and equality with run_ilc ------------------------------------------------
-@pytest.mark.parametrize("kwargs", [{}, {"action_mode": "increment", "initial_gains": "random"}])
-def test_seeded_episode_repeats_exactly(kwargs):
+@each_env
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"action_mode": "increment", "initial_gains": "random"},
+        {
+            "mismatch_spread": 0.2,
+            "measurement_noise": [1e-4, 1e-3],
+            "load_torque_noise": 0.02,
+            "initial_state_noise": [1e-3, 1e-3],
+            "joint_limits": [[-2, 2], [-2, 2]],
+        },
+    ],
+)
+def test_seeded_episode_repeats_exactly(env_id, kwargs):
     def episode():
-        env = gym.make(ENV_ID, budget=8, max_episode_steps=8, **kwargs)
+        env = gym.make(env_id, budget=8, max_episode_steps=8, **kwargs)
         env.action_space.seed(7)
         obs, _ = env.reset(seed=3)
         out = [obs]
         for _ in range(8):
             obs, r, term, trunc, info = env.step(env.action_space.sample())
-            out += [obs, r, term, trunc, info["e_max"], info["gains"]]
+            out += [obs, r, term, trunc, info]
             if term or trunc:
                 break
         return out
 
     a, b = episode(), episode()
-    for x, y in zip(a, b, strict=True):
-        np.testing.assert_array_equal(x, y)
+    assert data_equivalence(a, b, exact=True)
 
 
 def test_constant_action_episode_e_max_equals_run_ilc_exactly():
@@ -109,8 +141,9 @@ def test_constant_action_episode_e_max_equals_run_ilc_exactly():
         (0.5, "shape"),
     ],
 )
-def test_bad_action_raises_value_error_with_clear_message(action, match):
-    env = TT3000ILCEnv()
+@each_env
+def test_bad_action_raises_value_error_with_clear_message(env_id, action, match):
+    env = make_raw(env_id)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=match):
         env.step(np.array(action, dtype=np.float64))
@@ -128,8 +161,9 @@ def test_finite_out_of_range_action_is_clipped_and_documented():
     assert "clipped" in TT3000ILCEnv.__doc__
 
 
-def test_step_before_reset_and_after_episode_end_raises():
-    env = TT3000ILCEnv(budget=2)
+@each_env
+def test_step_before_reset_and_after_episode_end_raises(env_id):
+    env = make_raw(env_id, budget=2)
     with pytest.raises(ResetNeeded):
         env.step(np.zeros(4, np.float32))
     env.reset()
@@ -153,9 +187,10 @@ def test_step_before_reset_and_after_episode_end_raises():
         ({"render_mode": "human"}, "render_mode"),
     ],
 )
-def test_bad_kwargs_raise_value_error_naming_the_parameter(kwargs, match):
+@each_env
+def test_bad_kwargs_raise_value_error_naming_the_parameter(env_id, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        TT3000ILCEnv(**kwargs)
+        make_raw(env_id, **kwargs)
 
 
 # -- observation, info, returned data -------------------------------------------------------
@@ -283,8 +318,9 @@ def test_reward_is_bounded_and_divergence_costs_the_rest_of_the_budget():
     assert trial_reward(math.nan, 1e-3, True, CFG, remaining=9) == pytest.approx(10 * CFG.r_min)
 
 
-def test_divergence_terminates_with_bounded_penalty_and_finite_observation():
-    env = gym.make(ENV_ID, divergence_bound=0.05)
+@each_env
+def test_divergence_terminates_with_bounded_penalty_and_finite_observation(env_id):
+    env = gym.make(env_id, divergence_bound=0.05)
     obs, _ = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(gains_to_action((0, 0, 0, 0)))
     assert terminated is True and truncated is False
@@ -312,6 +348,24 @@ def test_paper_gains_earn_a_higher_return_than_rejected_settings():
     }
     assert returns[PAPER_GAINS] > returns[(2, 0, 0, 0)] + 50  # -60 against -210
     assert returns[PAPER_GAINS] > returns[(1, 8, 8, 0)] + 50  # -60 against -170
+
+
+@each_env
+def test_random_steps_keep_observation_and_reward_finite_and_in_bounds(env_id):
+    env = gym.make(env_id, action_mode="increment", initial_gains="random", increment_scale=1.0,
+                   divergence_bound=5.0, budget=10, max_episode_steps=10)  # fmt: skip
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    kinds = set()
+    for _ in range(120):
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(obs)) and math.isfinite(r) and type(r) is float
+        assert env.observation_space.contains(obs)
+        assert math.isfinite(info["e_max"]) and np.all(np.isfinite(info["e_max_joint"]))
+        if term or trunc:
+            kinds.add("diverged" if term else "truncated")
+            env.reset()
+    assert kinds == {"diverged", "truncated"}  # both episode ends were exercised
 
 
 # -- soak ----------------------------------------------------------------------------------

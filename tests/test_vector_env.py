@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode
 
 import ilc_gym
-from ilc_gym import ENV_ID, PAPER_GAINS
+from ilc_gym import ENV_ID, PAPER_GAINS, VERTICAL_ENV_ID
 from ilc_gym.env import TT3000ILCEnv, gains_to_action
 from ilc_gym.vector_env import TT3000ILCVectorEnv
 
@@ -30,12 +30,30 @@ def test_make_vec_uses_the_registered_batched_env_with_same_step_autoreset():
     venv.close()
 
 
-def test_vector_env_equals_sync_vector_of_serial_envs_bit_for_bit():
+# Every option beyond the paper on at once: random models, eq. (1) limits that some
+# random gains break, noise and load; with these seeds all four episode ends happen
+# (divergence, joint limit, torque limit, budget; checked below).
+OPTIONS = {"divergence_bound": 2.0, "mismatch_spread": 0.2, "torque_limits": [3.0, 3.0],
+           "joint_limits": [[-0.8, 1.3], [-0.8, 1.8]], "measurement_noise": [1e-4, 1e-3],
+           "initial_state_noise": [1e-3, 1e-3], "load_torque": [0.02, -0.01],
+           "load_torque_noise": 0.01}  # fmt: skip
+VERTICAL_OPTIONS = {**OPTIONS, "torque_limits": [25.0, 25.0]}  # gravity needs ~20 N m
+HELDOUT = {"mismatch_spread": 0.2, "mismatch_split": "heldout", "mismatch_heldout_n": 3,
+           "joint_limits": [[-0.6, 1.1], [-0.6, 1.6]], "terminate_on_limit": False}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("env_id", "options"),
+    [(ENV_ID, {}), (ENV_ID, OPTIONS), (ENV_ID, HELDOUT), (VERTICAL_ENV_ID, VERTICAL_OPTIONS)],
+    ids=["nominal", "all-options", "heldout-count-only", "vertical-all-options"],
+)
+def test_vector_env_equals_sync_vector_of_serial_envs_bit_for_bit(env_id, options):
     n = 4
-    batched = gym.make_vec(ENV_ID, num_envs=n, **MIXED)
+    kw = {**MIXED, **options}
+    batched = gym.make_vec(env_id, num_envs=n, **kw)
     serial = gym.make_vec(
-        ENV_ID, num_envs=n, vectorization_mode="sync",
-        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **MIXED,
+        env_id, num_envs=n, vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kw,
     )  # fmt: skip
     rng = np.random.default_rng(5)
     ob, ib = batched.reset(seed=9)
@@ -43,6 +61,7 @@ def test_vector_env_equals_sync_vector_of_serial_envs_bit_for_bit():
     np.testing.assert_array_equal(ob, os_)
     assert data_equivalence(ib, is_, exact=True)
     ends = terminations = 0
+    reasons = set()
     for _ in range(14):
         actions = rng.uniform(-1.2, 1.2, size=(n, 4)).astype(np.float32)
         rb = batched.step(actions)
@@ -53,7 +72,11 @@ def test_vector_env_equals_sync_vector_of_serial_envs_bit_for_bit():
         assert data_equivalence(rb[4], rs[4], exact=True), (rb[4], rs[4])
         ends += int(np.sum(rb[2] | rb[3]))
         terminations += int(np.sum(rb[2]))
+        for inf in (rb[4], rb[4].get("final_info", {})):
+            reasons.update(r for r in inf.get("limit_violation", ()) if r is not None)
     assert terminations >= 1 and ends > terminations  # both kinds of episode end happened
+    if "joint_limits" in options:  # limits were broken (terminating or only counted)
+        assert reasons == ({"joint", "torque"} if "torque_limits" in options else {"joint"})
     batched.close()
     serial.close()
 
@@ -136,3 +159,18 @@ def test_batched_gain_mapping_gives_the_rows_bits():
     for i in range(257):
         np.testing.assert_array_equal(core.next_coords(coords[i], actions[i]), nxt[i])
         np.testing.assert_array_equal(core.space.to_gains(nxt[i]), gains[i])
+
+
+def test_vector_reset_picks_held_out_models_per_sub_env_and_noise_buffers_only_when_on():
+    kw = {"mismatch_spread": 0.1, "mismatch_split": "heldout", "mismatch_heldout_n": 4}
+    venv = TT3000ILCVectorEnv(num_envs=2, **kw)
+    _, info = venv.reset(seed=0, options={"mismatch_index": [3, 1]})
+    assert info["mismatch_index"].tolist() == [3, 1] and info["_model_scale"].all()
+    single = TT3000ILCEnv(**kw)
+    _, info1 = single.reset(options={"mismatch_index": 1})
+    np.testing.assert_array_equal(info["model_scale"][1], info1["model_scale"])
+    with pytest.raises(ValueError, match="mismatch_index"):
+        venv.reset(options={"mismatch_index": [0, 1, 2]})
+    assert venv._noise.shape == (2, 0, 4)  # no noise: the kernel's empty array
+    noisy = TT3000ILCVectorEnv(num_envs=2, measurement_noise=[1e-4, 0.0], n_samples=101)
+    assert noisy._noise.shape == (2, 101, 4)
