@@ -19,13 +19,17 @@ Env kwargs reach the simulator tuners as follows (:class:`EnvConfig`):
   physics;
 - **reward kwargs** (e_floor, w_mono, rise_cap) and ``budget`` (the horizon) set the
   shared score;
+- ``terminate_on_limit`` (default True, active when limits are set) is modelled as
+  the env does it: a run ends at the first trial with a torque or joint violation
+  (eq. 1), scored with the divergence penalty and its e_l^max padded with the
+  divergence bound from there (:meth:`EnvConfig.outcome`);
 - **env-only kwargs** change what an RL agent sees during training but not the
   simulator tuners' search: the RL interface (action_mode, increment_scale, ...) and
-  the stochastic or safety options (:data:`STOCHASTIC_ENV_KEYS`: mismatch
-  randomization, measurement/initial-state/load noise, terminate_on_limit). The
-  simulator tuners search the nominal, noise-free model; when any of these is active
-  the referee (:func:`agents.evaluate.evaluate`) scores every method's gains on the
-  env itself, so the final numbers are comparable;
+  the stochastic options (:data:`STOCHASTIC_ENV_KEYS`: mismatch randomization,
+  measurement/initial-state noise, random load). The simulator tuners search the
+  nominal, noise-free model; when any of these is active the referee
+  (:func:`agents.evaluate.evaluate`) scores every method's gains on the env itself
+  (one seeded episode), so the final numbers stay comparable;
 - ``env_id`` (reserved, default ``TT3000ILC-v0``) names the registered env; its
   registered kwargs (e.g. the vertical arm's plant and model) are the defaults.
 """
@@ -76,7 +80,7 @@ _ENV_ONLY_KEYS = (
 #: when one is active) sees them; see the module docstring.
 STOCHASTIC_ENV_KEYS = (
     "mismatch_spread", "mismatch_split", "mismatch_heldout_n", "measurement_noise",
-    "initial_state_noise", "load_torque_noise", "terminate_on_limit",
+    "initial_state_noise", "load_torque_noise",
 )  # fmt: skip
 #: Rises of e_l^max up to this many e_floor are numerical wiggle at the error floor
 #: (the RK4 floor is ~4e-6 rad on the default grid, rises there reach ~1.4e-6 rad).
@@ -104,6 +108,8 @@ class EnvConfig:
         env_id = given.pop("env_id", ENV_ID)
         kw = {**registered_kwargs(env_id), **given}
         sim = {k: kw[k] for k in _SIM_KEYS if k in kw}
+        if "load_torque" in sim and sim["load_torque"] is None:  # the env's "no load"
+            del sim["load_torque"]
         reward_kw = {k: kw[k] for k in _REWARD_KEYS if k in kw}
         if "divergence_bound" in sim:
             reward_kw.setdefault("divergence_bound", sim["divergence_bound"])
@@ -113,7 +119,7 @@ class EnvConfig:
             raise ValueError(f"env_kwargs['budget'] must be an integer >= 1, got {horizon!r}")
         known = (
             set(_SIM_KEYS) | set(_REWARD_KEYS) | set(_ENV_ONLY_KEYS) | set(STOCHASTIC_ENV_KEYS)
-        ) | {"budget"}
+        ) | {"budget", "terminate_on_limit"}
         unknown = sorted(set(kw) - known)
         if unknown:
             raise ValueError(f"env_kwargs: unknown key(s) {unknown}")
@@ -134,9 +140,37 @@ class EnvConfig:
             for k in ("mismatch_spread", "mismatch_split", "mismatch_heldout_n"):
                 if k in kw:
                     out[k] = kw[k]
-        if kw.get("terminate_on_limit", False):
-            out["terminate_on_limit"] = kw["terminate_on_limit"]
         return out
+
+    @property
+    def terminates_on_limit(self) -> bool:
+        """True if a torque or joint violation ends the run (limits set, env default)."""
+        limits = any(self.sim_kwargs.get(k) is not None for k in ("torque_limits", "joint_limits"))
+        return limits and bool(self.env_kwargs.get("terminate_on_limit", True))
+
+    def outcome(
+        self,
+        e_max: np.ndarray,
+        diverged_at: int | None,
+        n_torque: np.ndarray | None = None,
+        n_joint: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, int | None]:
+        """(e_l^max history, end trial) as the env reports the run.
+
+        With :attr:`terminates_on_limit`, the first trial with a violation ends the run
+        like a divergence (the env's penalty); from the end trial on the history holds
+        the divergence bound, as after a divergence. Otherwise the inputs unchanged.
+        """
+        e = np.asarray(e_max, dtype=np.float64)
+        if not self.terminates_on_limit or n_torque is None or n_joint is None:
+            return e, diverged_at
+        bad = np.flatnonzero((np.asarray(n_torque) > 0) | (np.asarray(n_joint) > 0))
+        if bad.size == 0 or (diverged_at is not None and diverged_at <= bad[0]):
+            return e, diverged_at
+        end = int(bad[0])
+        e = e.copy()
+        e[end:] = self.reward.divergence_bound
+        return e, end
 
     @property
     def floor_tol(self) -> float:
@@ -189,9 +223,11 @@ class BudgetExceeded(RuntimeError):
 class BudgetedSimulator:
     """An :class:`ILCSimulator` that charges every simulated trial to a budget.
 
-    Each accepted run is logged as ``{"gains", "n_trials", "trials_spent", "score",
-    **history_summary}`` with ``trials_spent`` the cumulative count after it, and the
-    best-scoring run is kept (ties keep the earlier one, so results are deterministic).
+    Runs are scored as the env would report them (:meth:`EnvConfig.outcome`: a limit
+    violation ends the run when the env would terminate). Each accepted run is logged
+    as ``{"gains", "n_trials", "trials_spent", "score", **history_summary}`` with
+    ``trials_spent`` the cumulative count after it, and the best-scoring run is kept
+    (ties keep the earlier one, so results are deterministic).
     """
 
     def __init__(self, cfg: EnvConfig, budget: int) -> None:
@@ -240,7 +276,10 @@ class BudgetedSimulator:
         n = self.cfg.horizon if n_trials is None else int(n_trials)
         self._charge(n)
         res = self.sim.run(gains, n)
-        return res, self._record(res.gains[0], res.e_max, res.diverged_at)
+        e, end = self.cfg.outcome(
+            res.e_max, res.diverged_at, res.n_torque_violations, res.n_joint_violations
+        )
+        return res, self._record(res.gains[0], e, end)
 
     def run_batch(self, gains: np.ndarray, n_trials: int | None = None) -> tuple[BatchResult, list]:
         """B constant-gain runs in parallel (batched kernel); costs B * n_trials."""
@@ -251,7 +290,10 @@ class BudgetedSimulator:
         entries = []
         for b in range(g.shape[0]):
             div = int(res.diverged_at[b]) if res.diverged[b] else None
-            entries.append(self._record(res.gains[b, 0], res.e_max[b], div))
+            e, end = self.cfg.outcome(
+                res.e_max[b], div, res.n_torque_violations[b], res.n_joint_violations[b]
+            )
+            entries.append(self._record(res.gains[b, 0], e, end))
         return res, entries
 
 

@@ -8,8 +8,10 @@ predictor is rolled out for one episode on a fresh env (``env_id``, default
 ``TT3000ILC-v0``, ``reset(seed=eval_seed)``). Evaluation is deterministic and is not
 charged to any tuner's budget.
 
-When an env-only stochastic option is active (mismatch randomization, noise, load
-disturbance, termination on a limit; :data:`agents.base.STOCHASTIC_ENV_KEYS`), gains
+A limit violation that the env would terminate on ends a re-simulated run the same
+way (:meth:`agents.base.EnvConfig.outcome`; ``diverged`` is then True, i.e. "ended
+early"). When an env-only stochastic option is active (mismatch randomization,
+noise, random load; :data:`agents.base.STOCHASTIC_ENV_KEYS`), gains
 and schedules are not re-simulated on the nominal simulator but replayed on the env
 too (absolute action mode, one episode with ``reset(seed=eval_seed)``), so every
 method meets the same draws. The replayed gains pass through the env's float32
@@ -162,4 +164,6 @@ def evaluate(
         e, g_applied, div = rollout_policy(policy, {**kw, "action_mode": "absolute"}, eval_seed)
         return _metrics(e, div, g_applied, cfg)
     res = cfg.make_simulator().run(g, cfg.horizon)
-    return _metrics(res.e_max, res.diverged_at, g, cfg)
+    e, end = cfg.outcome(res.e_max, res.diverged_at, res.n_torque_violations,
+                         res.n_joint_violations)  # fmt: skip
+    return _metrics(e, end, g, cfg)

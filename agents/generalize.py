@@ -10,9 +10,10 @@ unchanged. Constant gains and RL gain schedules run on the batched kernel
 RL results are replayed as their nominal gain schedule, open loop: a closed-loop
 policy could react to the mismatch through its observations, which this replay does
 not credit (re-rolling a saved model on the env with ``mismatch_split="heldout"``
-would). The replay uses the simulator kwargs of each result's env kwargs; env-only
-stochastic options (noise, terminate_on_limit) are not applied, and the held-out
-draw replaces the env's own mismatch randomization.
+would). The replay uses the simulator kwargs of each result's env kwargs (limits
+terminate a run as in the env); env-only stochastic options (noise, random initial
+state and load) are not applied, and the held-out draw replaces the env's own
+mismatch randomization.
 
 Per (method, spread), over seeds x draws: final e^max (mean ± std and median), peak
 e^max = max_l e_l^max, the fraction monotone (rises up to the floor tolerance
@@ -108,7 +109,9 @@ def generalize(
         for b in range(sched.shape[0]):
             r, res = members[b // nd]
             div = int(batch.diverged_at[b]) if batch.diverged[b] else None
-            e = batch.e_max[b]
+            e, div = cfg.outcome(
+                batch.e_max[b], div, batch.n_torque_violations[b], batch.n_joint_violations[b]
+            )
             h = history_summary(e, div, cfg.floor_tol)
             runs.append({
                 "method": r["method"], "seed": int(r["seed"]), "spread": spread,

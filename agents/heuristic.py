@@ -89,7 +89,9 @@ class HeuristicTuner:
                 return None
             res, entry = bsim.run(np.asarray(g, dtype=np.float64))
             entry["stage"] = stage
-            entry["e_max_hist"] = res.e_max.copy()
+            entry["e_max_hist"] = bsim.cfg.outcome(  # as the env reports it (limits)
+                res.e_max, res.diverged_at, res.n_torque_violations, res.n_joint_violations
+            )[0]
             return entry
 
         def admissible(e: dict[str, Any]) -> bool:
