@@ -265,6 +265,11 @@ def main(argv: list[str] | None = None) -> int:
         default=DEFAULT_N_DRAWS,
         help=f"held-out draws per spread (default {DEFAULT_N_DRAWS})",
     )
+    g.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="also roll out the saved RL models closed loop on each draw (slow)",
+    )
     args = p.parse_args(argv)
     if args.n_draws < 1:
         p.error("--n-draws must be >= 1")
@@ -276,8 +281,9 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "command.txt").write_text("ilc-gym compare " + shlex.join(argv) + "\n")
         try:
             table = generalize_from(
-                args.generalize_from, args.out, tuple(args.spreads), args.n_draws, args.methods
-            )
+                args.generalize_from, args.out, tuple(args.spreads), args.n_draws, args.methods,
+                closed_loop=args.closed_loop,
+            )  # fmt: skip
         except ValueError as exc:
             p.error(str(exc))
         print(table)
@@ -301,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     table = write_outputs(rows, args.out, budget)
     print(table)
     if args.generalize:
-        print(generalize_from(args.out, args.out, tuple(args.spreads), args.n_draws))
+        print(generalize_from(args.out, args.out, tuple(args.spreads), args.n_draws,
+                              closed_loop=args.closed_loop))  # fmt: skip
     print(f"wrote {args.out}/ (table.md, summary.csv, results.json, plots) in "
           f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
     return 0

@@ -60,9 +60,12 @@ class GainsPolicy:
 
 
 def rollout_policy(
-    policy: PolicyPredictor, env_kwargs: dict[str, Any] | None = None, eval_seed: int = 0
+    policy: PolicyPredictor,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_seed: int = 0,
+    options: dict[str, Any] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int | None]:
-    """One deterministic episode of ``policy`` on a fresh env.
+    """One deterministic episode of ``policy`` on a fresh env (``reset(seed, options)``).
 
     Returns (e_max history (horizon,), applied gain schedule (horizon, 4), diverged_at).
     After a divergence the history is padded with the divergence bound and the
@@ -75,7 +78,9 @@ def rollout_policy(
     cfg = EnvConfig.from_env_kwargs(env_kwargs)
     env = gym.make(cfg.env_id, **cfg.env_kwargs)
     try:
-        obs, _ = env.reset(seed=eval_seed)
+        obs, _ = env.reset(seed=eval_seed, options=options)
+        if isinstance(policy, GainsPolicy):  # start its schedule over
+            policy.reset()
         e_hist: list[float] = []
         g_hist: list[np.ndarray] = []
         diverged_at = None

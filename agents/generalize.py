@@ -9,8 +9,14 @@ unchanged. Constant gains and RL gain schedules run on the batched kernel
 
 RL results are replayed as their nominal gain schedule, open loop: a closed-loop
 policy could react to the mismatch through its observations, which this replay does
-not credit (re-rolling a saved model on the env with ``mismatch_split="heldout"``
-would). The replay uses the simulator kwargs of each result's env kwargs (limits
+not credit. With ``closed_loop=True`` (CLI ``--closed-loop``) each saved RL model
+(``model.zip``) is also rolled out, deterministically, on the env with
+``mismatch_split="heldout"``, once per draw (``reset(options={"mismatch_index": k})``;
+the env's held-out set is the same :func:`~ilc_gym.mismatch.heldout_models` draws);
+those rows are labelled ``"<method> (policy)"``. This is one env episode per draw,
+so it is much slower than the batched replay.
+
+The batched replay uses the simulator kwargs of each result's env kwargs (limits
 terminate a run as in the env); env-only stochastic options (noise, random initial
 state and load) are not applied, and the held-out draw replaces the env's own
 mismatch randomization.
@@ -41,6 +47,7 @@ __all__ = [
     "DEFAULT_SPREADS",
     "generalize",
     "generalize_from",
+    "generalize_policies",
     "heldout_kernel_models",
     "load_results",
     "summarize",
@@ -112,14 +119,68 @@ def generalize(
             e, div = cfg.outcome(
                 batch.e_max[b], div, batch.n_torque_violations[b], batch.n_joint_violations[b]
             )
-            h = history_summary(e, div, cfg.floor_tol)
-            runs.append({
-                "method": r["method"], "seed": int(r["seed"]), "spread": spread,
-                "draw": b % nd, "final_e_max": h["final"], "peak_e_max": h["peak"],
-                "monotone": h["monotone"], "monotone_tol": h["monotone_tol"],
-                "diverged": div is not None, "diverged_at": div,
-                "episode_return": cfg.score(e, div),
-            })  # fmt: skip
+            runs.append(_run_row(r["method"], r["seed"], spread, b % nd, e, div, cfg))
+    return runs
+
+
+def _run_row(method: str, seed: int, spread: float, draw: int, e: np.ndarray,
+             div: int | None, cfg: EnvConfig) -> dict[str, Any]:  # fmt: skip
+    h = history_summary(e, div, cfg.floor_tol)
+    return {
+        "method": method, "seed": int(seed), "spread": spread, "draw": int(draw),
+        "final_e_max": h["final"], "peak_e_max": h["peak"], "monotone": h["monotone"],
+        "monotone_tol": h["monotone_tol"], "diverged": div is not None, "diverged_at": div,
+        "episode_return": cfg.score(e, div),
+    }  # fmt: skip
+
+
+def generalize_policies(
+    rows: list[dict[str, Any]],
+    results_dir: str | Path,
+    spreads: tuple[float, ...] = DEFAULT_SPREADS,
+    n_draws: int = DEFAULT_N_DRAWS,
+    *,
+    eval_seed: int = 0,
+    nominal: bool = True,
+) -> list[dict[str, Any]]:
+    """Closed-loop rollouts of the saved RL models on the env's held-out draws.
+
+    Rows without a saved model (non-RL methods, or RL run without ``out_dir``) are
+    skipped; a listed model file that is missing raises ``ValueError``.
+    """
+    from agents.evaluate import rollout_policy
+    from agents.rl import load_model
+
+    runs: list[dict[str, Any]] = []
+    todo = []
+    for r in rows:
+        res = r["result"]
+        res = res if isinstance(res, TuningResult) else TuningResult.from_dict(res)
+        if "model_path" in res.extra and "algo" in res.extra:
+            todo.append((r, res))
+    levels = ([0.0] if nominal else []) + [float(s) for s in spreads]
+    bar = tqdm(total=len(todo) * sum(1 if s == 0 else n_draws for s in levels),
+               desc="generalize (policies)", unit="episode", file=sys.stderr)  # fmt: skip
+    for r, res in todo:
+        path = Path(str(res.extra["model_path"]).replace("<out>", str(results_dir)))
+        if not path.exists():
+            raise ValueError(f"results_dir: model {path} of {r['method']} not found")
+        model = load_model(path, res.extra["algo"])
+        kw = {**res.extra.get("env_kwargs", {}), "action_mode": res.extra["action_mode"]}
+        cfg = EnvConfig.from_env_kwargs(kw)
+        for spread in levels:
+            if spread == 0:
+                e, _, div = rollout_policy(model, kw, eval_seed)
+                runs.append(_run_row(f"{r['method']} (policy)", r["seed"], 0.0, 0, e, div, cfg))
+                bar.update()
+                continue
+            mkw = {**kw, "mismatch_spread": spread, "mismatch_split": "heldout",
+                   "mismatch_heldout_n": n_draws}  # fmt: skip
+            for k in range(n_draws):
+                e, _, div = rollout_policy(model, mkw, eval_seed, {"mismatch_index": k})
+                runs.append(_run_row(f"{r['method']} (policy)", r["seed"], spread, k, e, div, cfg))
+                bar.update()
+    bar.close()
     return runs
 
 
@@ -173,7 +234,8 @@ def write_generalization(
         f"Gains tuned on the nominal model, replayed on {meta['n_draws']} held-out "
         f"mismatch draws per spread (model parameters x (1 + spread U(-1, 1)), seed "
         f"{meta['heldout_seed']}); mean ± std over seeds x draws. RL: nominal schedule "
-        f"replayed open loop. Source: {meta['source']}.",
+        f"replayed open loop; '(policy)' rows: the saved model rolled out closed loop on "
+        f"the env. Source: {meta['source']}.",
         "",
         "| spread | method | runs | final e^max [rad] | median final e^max [rad] "
         "| peak e^max [rad] | monotone | diverged | episode return |",
@@ -245,11 +307,18 @@ def generalize_from(
     spreads: tuple[float, ...] = DEFAULT_SPREADS,
     n_draws: int = DEFAULT_N_DRAWS,
     methods: list[str] | None = None,
+    *,
+    closed_loop: bool = False,
 ) -> str:
-    """Read ``results_dir/results.json``, evaluate on held-out draws, write under ``out``."""
+    """Read ``results_dir/results.json``, evaluate on held-out draws, write under ``out``.
+
+    ``closed_loop`` adds the rollouts of the saved RL models (:func:`generalize_policies`).
+    """
     rows = load_results(results_dir, methods)
     runs = generalize(rows, spreads, n_draws)
+    if closed_loop:
+        runs += generalize_policies(rows, results_dir, spreads, n_draws)
     meta = {"source": str(results_dir), "spreads": list(spreads), "n_draws": n_draws,
-            "heldout_seed": HELDOUT_SEED}  # fmt: skip
+            "heldout_seed": HELDOUT_SEED, "closed_loop": closed_loop}  # fmt: skip
     table, _ = write_generalization(runs, Path(out), meta)
     return table

@@ -10,7 +10,7 @@ import pytest
 
 from agents.base import EnvConfig, TuningResult
 from agents.evaluate import evaluate
-from agents.generalize import generalize_from
+from agents.generalize import generalize_from, heldout_kernel_models
 from ilc_gym.mismatch import heldout_models
 from ilc_gym.model import make_model
 from ilc_gym.params import TT3000_ESTIMATED
@@ -92,3 +92,35 @@ def test_generalization_nominal_row_reproduces_the_evaluation(tmp_path):
 def test_generalization_from_a_folder_without_results_raises(tmp_path):
     with pytest.raises(ValueError, match="results_dir"):
         generalize_from(tmp_path, tmp_path / "gen", n_draws=2)
+
+
+def test_env_heldout_split_holds_the_same_draws_as_the_batched_replay():
+    """A constant-gain episode on the env's held-out member k equals the replay on draw k."""
+    from agents.evaluate import GainsPolicy, rollout_policy
+    from ilc_gym.gains import GainSpace
+
+    cfg = EnvConfig.from_env_kwargs(ENV)
+    models = heldout_kernel_models(cfg, 0.2, 3)
+    b = cfg.make_simulator().run_batch(np.tile(CONST, (3, 1)), 10, models=models)
+    kw = {**ENV, "mismatch_spread": 0.2, "mismatch_split": "heldout", "mismatch_heldout_n": 3}
+    for k in range(3):
+        e, _, _ = rollout_policy(GainsPolicy(CONST, GainSpace()), kw, 0, {"mismatch_index": k})
+        np.testing.assert_allclose(e, b.e_max[k], rtol=1e-6)  # float32 action: ~1e-7 gains
+
+
+def test_closed_loop_rollout_of_a_saved_rl_model_adds_policy_rows(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from agents.compare import main as compare_main
+
+    out = tmp_path / "cmp"
+    assert compare_main(["--methods", "ppo", "--budget", "32", "--seeds", "0", "--out", str(out),
+                         "--rl-net-arch", "8", "--env-kwargs", json.dumps(ENV)]) == 0  # fmt: skip
+    generalize_from(out, tmp_path / "gen", spreads=(0.1,), n_draws=2, closed_loop=True)
+    runs = json.loads((tmp_path / "gen" / "generalization.json").read_text())["runs"]
+    assert sorted({(r["method"], r["spread"]) for r in runs}) == [
+        ("ppo", 0.0), ("ppo", 0.1), ("ppo (policy)", 0.0), ("ppo (policy)", 0.1)
+    ]  # fmt: skip
+    # nominal: the closed-loop rollout is the schedule it produced, so the rows agree
+    (a,) = [r for r in runs if r["method"] == "ppo" and r["spread"] == 0]
+    (b,) = [r for r in runs if r["method"] == "ppo (policy)" and r["spread"] == 0]
+    np.testing.assert_allclose(a["episode_return"], b["episode_return"], rtol=1e-12)
