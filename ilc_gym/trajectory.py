@@ -91,7 +91,16 @@ def paper_trajectory() -> DesiredTrajectory:
 def point_to_point_trajectory(
     q_goal: tuple[float, float] = (0.5, 1.0), duration: float = 2.0 * math.pi
 ) -> DesiredTrajectory:
-    """A rest-to-rest quintic move from q = 0 to ``q_goal`` [rad] over ``duration`` [s]."""
+    """A rest-to-rest quintic move from q = 0 to ``q_goal`` [rad] over ``duration`` [s].
+
+    A hard case for the TT3000's identified model: the move starts at rest with zero
+    desired acceleration, and Table 1's Coulomb estimates exceed the plant's, so near
+    zero velocity the loop sees net *negative* friction (f_hat_c - f_c > 0 pushes along
+    the motion). The direction in which a joint breaks away is then decided by tiny
+    errors and the learning law cannot settle it: at the paper's gains e_l^max stays
+    near 0.09 rad with ``friction="sign"`` or ``"tanh"`` (eps = 0.01 rad/s), while a
+    wider ``friction_eps=0.1`` learns down to ~1e-7 rad in 40 trials.
+    """
     goal = np.asarray(q_goal, dtype=np.float64)
 
     def fn(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
