@@ -235,7 +235,9 @@ def write_generalization(
         f"mismatch draws per spread (model parameters x (1 + spread U(-1, 1)), seed "
         f"{meta['heldout_seed']}); mean ± std over seeds x draws. RL: nominal schedule "
         f"replayed open loop; '(policy)' rows: the saved model rolled out closed loop on "
-        f"the env. Source: {meta['source']}.",
+        f"the env. 'diverged': the run diverged, or (limits set, terminate_on_limit) broke "
+        f"eq. (1) and ended, its e^max then read as the divergence bound. "
+        f"Source: {meta['source']}.",
         "",
         "| spread | method | runs | final e^max [rad] | median final e^max [rad] "
         "| peak e^max [rad] | monotone | diverged | episode return |",
