@@ -26,16 +26,23 @@ from ilc_gym.vector_env import TT3000ILCVectorEnv
 
 __all__ = ["SB3BatchedVecEnv", "make_sb3_vec_env"]
 
-_INFO_KEYS = ("e_max", "e_max_joint", "e_rms", "gains", "trial", "monotone", "diverged")
-
 
 def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
-    """Sub-env ``i``'s entries of a Gymnasium vector info dict, as one plain dict."""
+    """Sub-env ``i``'s entries of a Gymnasium vector info dict, as one plain dict.
+
+    Every key the vector env reports for sub-env ``i`` (its ``_key`` mask set) is
+    kept, so options that add info keys (limits, mismatch, noise) reach SB3 too.
+    """
     out: dict[str, Any] = {}
-    for key in _INFO_KEYS:
-        if key in info and info[f"_{key}"][i]:
+    for key in info:
+        if key.startswith("_") or key in ("final_info", "final_obs"):
+            continue
+        if info[f"_{key}"][i]:
             v = info[key][i]
-            out[key] = v.copy() if isinstance(v, np.ndarray) else v.item()
+            if isinstance(v, np.ndarray):
+                out[key] = v.copy()
+            else:  # numpy scalars become Python scalars; objects (e.g. None, str) stay
+                out[key] = v.item() if isinstance(v, np.generic) else v
     return out
 
 

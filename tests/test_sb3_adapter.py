@@ -77,3 +77,13 @@ def test_ppo_trains_on_the_batched_env_without_error():
     action, _ = model.predict(vec.reset(), deterministic=True)
     assert action.shape == (2, 4) and np.all(np.abs(action) <= 1)
     assert isinstance(vec.venv, SB3BatchedVecEnv)
+
+
+def test_option_info_keys_reach_sb3_infos():
+    venv = make_sb3_vec_env(2, seed=0, torque_limits=[1.5, 0.6], terminate_on_limit=False)
+    venv.reset()
+    _, _, _, infos = venv.step(np.zeros((2, 4), np.float32))
+    for info in infos:
+        assert info["limit_violation"] is None
+        assert info["n_torque_violations"] == 0 and info["u_peak"] > 0.5
+    venv.close()
