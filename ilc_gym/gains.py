@@ -81,16 +81,16 @@ class GainSpace:
             raise ValueError(f"g_max must be finite and > 0, got {self.g_max!r}")
         if not (math.isfinite(self.decades) and self.decades > 0):
             raise ValueError(f"decades must be finite and > 0, got {self.decades!r}")
+        # constants of the map, computed once (to_gains is on every env step's path)
+        rate = self.decades * math.log(10.0)
+        object.__setattr__(self, "_rate", rate)
+        object.__setattr__(self, "_span", math.expm1(rate))
 
     def to_gains(self, action: np.ndarray) -> np.ndarray:
         """Physical gains (float64, (4,)) for an action; the action is clipped to [-1, 1]."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
         x = 0.5 * (a + 1.0)
-        return (
-            self.g_max
-            * np.expm1(self.decades * math.log(10.0) * x)
-            / math.expm1(self.decades * math.log(10.0))
-        )
+        return self.g_max * np.expm1(self._rate * x) / self._span
 
     def to_action(self, gains: object) -> np.ndarray:
         """The action (float32, (4,)) that maps to ``gains``; gains above g_max raise."""
