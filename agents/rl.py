@@ -179,6 +179,7 @@ class RLTuner:
             model.learn(total_timesteps=n_timesteps, callback=cb)
         finally:
             vec.close()
+            model.logger.close()  # flush and close the CSV (and TensorBoard) files
         spent = int(model.num_timesteps)
         if spent > budget:  # the callback makes this unreachable; keep the guard loud
             raise BudgetExceeded(f"{self.name} spent {spent} > budget {budget}")

@@ -37,32 +37,37 @@ STATUS_DIVERGED = 1
 
 
 @njit(cache=True, inline="always")
-def _coulomb(fc: float, v: float, code: float, eps: float) -> float:
+def _shape(x: float, code: float, eps: float) -> float:
+    """Coulomb shape: sign(x) with sign(0) = 0 (eq. 7), or its smoothing tanh(x / eps)."""
     if code == 0.0:
-        # eq. (7): f_c sign(dq) with sign(0) = 0
-        if v > 0.0:
-            return fc
-        if v < 0.0:
-            return -fc
+        if x > 0.0:
+            return 1.0
+        if x < 0.0:
+            return -1.0
         return 0.0
-    return fc * math.tanh(v / eps)
+    return math.tanh(x / eps)
 
 
 @njit(cache=True, inline="always")
-def _terms(p, q1, q2, v1, v2, c2, s2):
-    """Eq. (8) inertia entries and the bias n = b + D dq + g + f of eq. (7)."""
+def _shapes(p, q1, q2, v1, v2):
+    """Both joints' Coulomb shapes, of the velocity (eq. 7) or of the position (eq. 10)."""
+    if p[11] == 0.0:
+        return _shape(v1, p[9], p[10]), _shape(v2, p[9], p[10])
+    return _shape(q1, p[9], p[10]), _shape(q2, p[9], p[10])  # f(q1, q2, fc1, fc2)
+
+
+@njit(cache=True, inline="always")
+def _terms(p, q1, q2, v1, v2, c2, s2, sh1, sh2):
+    """Eq. (8) inertia entries and the bias n = b + D dq + g + f of eq. (7).
+
+    ``sh1``, ``sh2`` are the Coulomb shapes from :func:`_shapes` (f_ci = f_ci * shape).
+    """
     beta = p[1]
     chi = p[2]
     a11 = p[0] + 2.0 * beta * c2
     a12 = chi + beta * c2
-    if p[11] == 0.0:
-        f1 = _coulomb(p[5], v1, p[9], p[10])
-        f2 = _coulomb(p[6], v2, p[9], p[10])
-    else:  # eq. (10) read literally: f(q1, q2, fc1, fc2)
-        f1 = _coulomb(p[5], q1, p[9], p[10])
-        f2 = _coulomb(p[6], q2, p[9], p[10])
-    n1 = -beta * s2 * (2.0 * v1 * v2 + v2 * v2) + p[3] * v1 + f1
-    n2 = beta * v1 * v1 * s2 + p[4] * v2 + f2
+    n1 = -beta * s2 * (2.0 * v1 * v2 + v2 * v2) + p[3] * v1 + p[5] * sh1
+    n2 = beta * v1 * v1 * s2 + p[4] * v2 + p[6] * sh2
     if p[7] != 0.0 or p[8] != 0.0:
         c12 = math.cos(q1 + q2)
         n1 += p[7] * math.cos(q1) + p[8] * c12
@@ -71,7 +76,7 @@ def _terms(p, q1, q2, v1, v2, c2, s2):
 
 
 @njit(cache=True, inline="always")
-def _accel(pt, pe, q1, q2, v1, v2, nz, d, u1, u2, w1, w2, kp, kv, ext):
+def _accel(pt, pe, q1, q2, v1, v2, nz, d, u1, u2, w1, w2, kp, kv, ext, share):
     """Closed-loop joint acceleration of eq. (10), A_hat(q) and the requested torque.
 
     ``d`` is the desired (q, dq, ddq) at this time (shape (3, 2)); ``u`` the stored
@@ -79,16 +84,22 @@ def _accel(pt, pe, q1, q2, v1, v2, nz, d, u1, u2, w1, w2, kp, kv, ext):
     of the current trial (zero unless the eq. (2) reading of L is chosen). ``nz`` is
     the measurement noise on (q, dq) seen by the controller (None-like: length 0).
     ``ext`` holds the torque limits (saturation), joint limits and load torque.
+    ``share``: plant and model use the same Coulomb law, so (without noise) the
+    model reuses the plant's shapes instead of recomputing them.
     """
     c2 = math.cos(q2)
     s2 = math.sin(q2)
-    a11, a12, a22, n1, n2 = _terms(pt, q1, q2, v1, v2, c2, s2)  # true plant, eq. (6)
+    sh1, sh2 = _shapes(pt, q1, q2, v1, v2)
+    a11, a12, a22, n1, n2 = _terms(pt, q1, q2, v1, v2, c2, s2, sh1, sh2)  # plant, eq. (6)
     if nz.shape[0] == 0:
         y1, y2, z1, z2 = q1, q2, v1, v2
-        h11, h12, h22, m1, m2 = _terms(pe, q1, q2, v1, v2, c2, s2)  # estimated model
+        if not share:
+            sh1, sh2 = _shapes(pe, q1, q2, v1, v2)
+        h11, h12, h22, m1, m2 = _terms(pe, q1, q2, v1, v2, c2, s2, sh1, sh2)  # model
     else:  # the controller sees measured (q, dq) = true + noise
         y1, y2, z1, z2 = q1 + nz[0], q2 + nz[1], v1 + nz[2], v2 + nz[3]
-        h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, math.cos(y2), math.sin(y2))
+        sh1, sh2 = _shapes(pe, y1, y2, z1, z2)
+        h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, math.cos(y2), math.sin(y2), sh1, sh2)
     # eq. (3): u_c = A_hat [ddq_d + Kv de + Kp e] + b_hat + D_hat dq + g_hat + f_hat
     r1 = d[2, 0] + kv * (d[1, 0] - z1) + kp * (d[0, 0] - y1) + w1
     r2 = d[2, 1] + kv * (d[1, 1] - z2) + kp * (d[0, 1] - y2) + w2
@@ -149,6 +160,7 @@ def trial(
     kp, kv, lp, lv = gains[0], gains[1], gains[2], gains[3]
     q1, q2, v1, v2 = x0[0], x0[1], x0[2], x0[3]
     noisy = noise.shape[0] != 0
+    share = pt[9] == pe[9] and pt[10] == pe[10] and pt[11] == pe[11]
     nz0 = noise[:0, 0]  # length 0: "no noise" for _accel
     nzm = np.zeros(4)  # noise at a half step
     e_max = 0.0
@@ -163,8 +175,9 @@ def trial(
         dk = traj[2 * k]
         nzk = noise[k] if noisy else nz0
         a1, a2, h11, h12, h22, ur1, ur2 = _accel(
-            pt, pe, q1, q2, v1, v2, nzk, dk, u[k, 0], u[k, 1], w[k, 0], w[k, 1], kp, kv, ext
-        )
+            pt, pe, q1, q2, v1, v2, nzk, dk, u[k, 0], u[k, 1], w[k, 0], w[k, 1], kp, kv, ext,
+            share,
+        )  # fmt: skip
         e1 = dk[0, 0] - q1
         e2 = dk[0, 1] - q2
         en = math.sqrt(e1 * e1 + e2 * e2)
@@ -226,13 +239,13 @@ def trial(
             nze = nz0
         b1, b2, _, _, _, _, _ = _accel(
             pt, pe, q1 + hh * v1, q2 + hh * v2, v1 + hh * a1, v2 + hh * a2, nzh,
-            dm, um1, um2, wm1, wm2, kp, kv, ext,
+            dm, um1, um2, wm1, wm2, kp, kv, ext, share,
         )  # fmt: skip
         p1 = v1 + hh * a1
         p2 = v2 + hh * a2
         c1_, c2_, _, _, _, _, _ = _accel(
             pt, pe, q1 + hh * p1, q2 + hh * p2, v1 + hh * b1, v2 + hh * b2, nzh,
-            dm, um1, um2, wm1, wm2, kp, kv, ext,
+            dm, um1, um2, wm1, wm2, kp, kv, ext, share,
         )  # fmt: skip
         r1 = v1 + hh * b1
         r2 = v2 + hh * b2
@@ -240,7 +253,7 @@ def trial(
         s2 = v2 + h * c2_
         d1_, d2_, _, _, _, _, _ = _accel(
             pt, pe, q1 + h * r1, q2 + h * r2, s1, s2, nze,
-            de, u[k + 1, 0], u[k + 1, 1], w[k + 1, 0], w[k + 1, 1], kp, kv, ext,
+            de, u[k + 1, 0], u[k + 1, 1], w[k + 1, 0], w[k + 1, 1], kp, kv, ext, share,
         )  # fmt: skip
         q1 += h / 6.0 * (v1 + 2.0 * p1 + 2.0 * r1 + s1)
         q2 += h / 6.0 * (v2 + 2.0 * p2 + 2.0 * r2 + s2)

@@ -25,7 +25,7 @@ def test_compare_quick_writes_table_csv_json_and_plots(tmp_path):
     table = (out / "table.md").read_text()
     for m in ("heuristic", "grid", "optuna-tpe", "optuna-cmaes", "ppo", "sac-inc", "td3-inc"):
         assert f"| {m} |" in table
-    rows = list(csv.DictReader(open(out / "summary.csv")))
+    rows = list(csv.DictReader((out / "summary.csv").read_text().splitlines()))
     assert len(rows) == 10 * 2
     assert all(int(r["trials_spent"]) <= 40 for r in rows)
     results = json.loads((out / "results.json").read_text())

@@ -39,8 +39,8 @@ def test_generalization_writes_table_and_plot_and_equals_a_direct_batched_run(tm
                  "generalization.png"):  # fmt: skip
         assert (out / name).stat().st_size > 0, name
     assert "| 0.1 | const | 4 |" in table and "| 0.1 | sched | 4 |" in table
-    summary = {(r["method"], float(r["spread"])): r
-               for r in csv.DictReader(open(out / "generalization.csv"))}  # fmt: skip
+    csv_rows = csv.DictReader((out / "generalization.csv").read_text().splitlines())
+    summary = {(r["method"], float(r["spread"])): r for r in csv_rows}
 
     # independent computation: 4 held-out draws, their kernel vectors, one run_batch each
     sim = ILCSimulator(n_samples=201)
