@@ -46,6 +46,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ilc_gym.gains import validate_gains
 from ilc_gym.reward import RewardConfig, episode_return
 from ilc_gym.simulator import BatchResult, ILCResult, ILCSimulator
 
@@ -248,6 +249,13 @@ class BudgetedSimulator:
     def can_afford(self, n_runs: int = 1, n_trials: int | None = None) -> bool:
         return n_runs * (n_trials or self.cfg.horizon) <= self.remaining
 
+    def _trials(self, n_trials: int | None) -> int:
+        """The run length, checked before anything is charged."""
+        n = self.cfg.horizon if n_trials is None else n_trials
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n_trials must be an integer >= 1, got {n_trials!r}")
+        return int(n)
+
     def _charge(self, cost: int) -> None:
         if cost > self.remaining:
             raise BudgetExceeded(
@@ -273,7 +281,8 @@ class BudgetedSimulator:
 
     def run(self, gains: object, n_trials: int | None = None) -> tuple[ILCResult, dict]:
         """One constant-gain run of ``n_trials`` (default: the horizon); costs n_trials."""
-        n = self.cfg.horizon if n_trials is None else int(n_trials)
+        n = self._trials(n_trials)
+        validate_gains(gains)  # nothing is charged for a run that cannot happen
         self._charge(n)
         res = self.sim.run(gains, n)
         e, end = self.cfg.outcome(
@@ -283,8 +292,12 @@ class BudgetedSimulator:
 
     def run_batch(self, gains: np.ndarray, n_trials: int | None = None) -> tuple[BatchResult, list]:
         """B constant-gain runs in parallel (batched kernel); costs B * n_trials."""
-        n = self.cfg.horizon if n_trials is None else int(n_trials)
+        n = self._trials(n_trials)
         g = np.asarray(gains, dtype=np.float64)
+        if g.ndim != 2 or g.shape[1] != 4 or g.shape[0] < 1:
+            raise ValueError(f"gains must have shape (B, 4), got {g.shape}")
+        for b, row in enumerate(g):
+            validate_gains(row, parameter=f"gains[{b}]")
         self._charge(g.shape[0] * n)
         res = self.sim.run_batch(g, n)
         entries = []

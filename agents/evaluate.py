@@ -76,7 +76,8 @@ def rollout_policy(
     import ilc_gym  # noqa: F401  (registers TT3000ILC-v0)
 
     cfg = EnvConfig.from_env_kwargs(env_kwargs)
-    env = gym.make(cfg.env_id, **cfg.env_kwargs)
+    # the registered TimeLimit is 40 trials; the episode must run the whole horizon
+    env = gym.make(cfg.env_id, max_episode_steps=cfg.horizon, **cfg.env_kwargs)
     try:
         obs, _ = env.reset(seed=eval_seed, options=options)
         if isinstance(policy, GainsPolicy):  # start its schedule over

@@ -122,7 +122,13 @@ class OptunaTuner:
 
         # a shared study stops at its total; this process never exceeds its own budget
         n_done = len(study.trials) if self.resume else 0
-        study.optimize(objective, n_trials=max(0, min(n_opt, n_opt - n_done)) or n_opt)
+        n_left = max(0, n_opt - n_done)
+        if n_left == 0:
+            raise ValueError(
+                f"study {name!r} already holds {n_done} >= {n_opt} trials; nothing left to run "
+                "(use another study name, or resume=False to start afresh)"
+            )
+        study.optimize(objective, n_trials=n_left)
         return result_from_budgeted(
             self.name, seed, bsim, time.perf_counter() - t0,
             extra={"storage": storage, "study_name": name, "n_optuna_trials": n_opt},

@@ -131,7 +131,8 @@ def make_sb3_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) 
     """``num_envs`` batched ``TT3000ILC-v0`` runs as an SB3 ``VecEnv``.
 
     ``env_kwargs`` are those of :class:`ilc_gym.env.TT3000ILCEnv`; ``seed`` seeds sub-env
-    i with ``seed + i`` at the first reset (only the ``"random"`` initial gains draw).
+    i with ``seed + i`` at the first reset; every random draw of a sub-env (random
+    initial gains, mismatch models, noise and disturbances) comes from that generator.
     Episodes last ``budget`` trials (default 40).
     """
     env_kwargs.setdefault("budget", DEFAULT_BUDGET)

@@ -53,8 +53,10 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     An episode is one learning run on the desired trajectory of eq. (9): ``reset``
     sets the feedforward u_0 = 0, and step l runs trial l on u_l with the feedback
     gains (Kp, Kv) chosen by the action, then forms u_{l+1} = u_l + A_hat(q_l) c_l
-    with the learning gains (Lp, Lv) of the same action (eq. 2). The goal is a small
-    and monotonically decreasing tracking error e_l^max = max_t ||q_d(t) - q_l(t)||_2.
+    with the learning gains (Lp, Lv) of the same action (eq. 2; with
+    ``operator="current"`` the correction c_l is applied through A_hat(q_{l+1})
+    instead). The goal is a small and monotonically decreasing tracking error
+    e_l^max = max_t ||q_d(t) - q_l(t)||_2.
     ``gym.make_vec("TT3000ILC-v0", num_envs=N)`` gives the batched form
     (:class:`ilc_gym.vector_env.TT3000ILCVectorEnv`, same numbers, one kernel call).
 

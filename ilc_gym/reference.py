@@ -5,7 +5,9 @@ the readable numpy terms of :class:`ilc_gym.model.Planar2LinkModel`, integrates 
 DOP853 at tight tolerances, samples on the same grid and applies the same update
 law, eq. (2). The feedforward is interpolated linearly between grid samples, exactly
 as the kernel does, so the two solve the same ODE and differ by integration error
-only. It is slow (about a second per trial) and meant for validation.
+only. Torque saturation and the load torque (``torque_limits``, ``load_torque``) are
+applied as in the kernel; limit-violation counts and measurement noise are kernel-only.
+It is slow (about a second per trial) and meant for validation.
 """
 
 from __future__ import annotations
@@ -31,8 +33,11 @@ def _closed_loop(sim: ILCSimulator, t: float, x: np.ndarray, u: np.ndarray, w: n
     kp, kv = gains[0], gains[1]
     # eq. (3) plus the feedforward u_l (+ A_hat(q) w for the eq. (2) operator reading)
     u_total = u + a_hat @ (w + ddqd + kv * (dqd - dq) + kp * (qd - q)) + sim.model.bias(q, dq)
-    # eq. (6): A(q) ddq + b + D dq + f_c + g = u
-    ddq = np.linalg.solve(sim.plant.mass_matrix(q), u_total - sim.plant.bias(q, dq))
+    # eq. (1): saturation at +-U^max (inf by default); the load torque acts on the joints
+    u_max, load = sim.ext[0:2], sim.ext[6:8]
+    u_applied = np.minimum(np.maximum(u_total, -u_max), u_max)
+    # eq. (6): A(q) ddq + b + D dq + f_c + g = u (+ load)
+    ddq = np.linalg.solve(sim.plant.mass_matrix(q), u_applied - sim.plant.bias(q, dq) + load)
     return ddq, a_hat
 
 

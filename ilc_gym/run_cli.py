@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-import numpy as np
-
 from ilc_gym.gains import GAIN_NAMES, PAPER_GAINS
 from ilc_gym.model import FRICTION_MODELS
 from ilc_gym.simulator import (
@@ -61,4 +59,4 @@ def main(argv: list[str] | None = None) -> int:
             json.dump(
                 {"gains": ns.gains, "e_max": res.e_max.tolist(), "diverged": res.diverged}, fh
             )
-    return 0 if not np.any(np.isnan(res.e_max)) else 1
+    return 0

@@ -14,7 +14,7 @@ import numpy as np
 
 from ilc_gym import kernel
 from ilc_gym.gains import validate_gains, validate_schedule
-from ilc_gym.model import FRICTION_MODELS, Planar2LinkModel, make_model
+from ilc_gym.model import FRICTION_MODELS, N_KERNEL_PARAMS, Planar2LinkModel, make_model
 from ilc_gym.params import ArmParams
 from ilc_gym.trajectory import DesiredTrajectory, get_trajectory
 
@@ -138,6 +138,19 @@ def _finite_array(value: object, shape: tuple[int, ...], name: str) -> np.ndarra
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite, got {a.tolist()}")
     return np.ascontiguousarray(a)
+
+
+def _check_ext(ext: object) -> np.ndarray:
+    """A limits/load vector (8,) as the kernel reads it: no NaN (inf means no limit)."""
+    try:
+        e = np.ascontiguousarray(ext, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"ext must be 8 numbers, got {ext!r}") from None
+    if e.shape != kernel.NOMINAL_EXT.shape or np.any(np.isnan(e)):
+        raise ValueError(f"ext must have shape (8,) and no NaN, got {e.shape}: {e.tolist()}")
+    if np.any(e[0:2] <= 0) or not np.all(np.isfinite(e[6:8])):
+        raise ValueError(f"ext: torque limits must be > 0 and the load finite, got {e.tolist()}")
+    return e
 
 
 def _check_int(value: object, name: str, minimum: int) -> int:
@@ -330,8 +343,12 @@ class ILCSimulator:
         stats = np.zeros(kernel.N_STATS)
         x0 = self.x0 if x0 is None else _finite_array(x0, (4,), "x0")
         noise = _NO_NOISE if noise is None else _finite_array(noise, (n, 4), "noise")
-        pe = self.pe if model_params is None else _finite_array(model_params, (12,), "model")
-        ext = self.ext if ext is None else np.ascontiguousarray(ext, dtype=np.float64)
+        pe = (
+            self.pe
+            if model_params is None
+            else _finite_array(model_params, (N_KERNEL_PARAMS,), "model_params")
+        )
+        ext = self.ext if ext is None else _check_ext(ext)
         status = kernel.trial(
             self.pt, pe, self.traj, self.h, x0, self._check_u(u, "u"),
             self._check_u(w, "w"), g, self.current_operator, self.divergence_bound,

@@ -39,3 +39,13 @@ def test_reference_current_operator_reading_matches_kernel():
     ref = run_ilc((1, 8, 2, 8), 2, operator="current", backend="scipy")
     ker = run_ilc((1, 8, 2, 8), 2, operator="current")
     np.testing.assert_allclose(ker.e_max, ref.e_max, rtol=TOLERANCE["tanh"])
+
+
+def test_reference_applies_torque_saturation_and_load_like_the_kernel():
+    kw = {"torque_limits": (0.8, 0.4), "load_torque": (0.05, -0.03)}
+    ref = run_ilc((1, 8, 2, 8), 2, backend="scipy", **kw)
+    ker = run_ilc((1, 8, 2, 8), 2, **kw)
+    nominal = run_ilc((1, 8, 2, 8), 1)
+    assert ker.e_max[0] > 2 * nominal.e_max[0]  # saturation and load both bite
+    # saturation makes the input non-smooth, hence the sign-friction tolerance
+    np.testing.assert_allclose(ker.e_max, ref.e_max, rtol=TOLERANCE["sign"])

@@ -202,3 +202,16 @@ def test_initial_state_offset_and_model_override():
 def test_bad_limit_options_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ILCSimulator(**kwargs)
+
+
+def test_trial_overrides_are_validated():
+    sim = ILCSimulator()
+    u = sim.zero_feedforward()
+    with pytest.raises(ValueError, match="ext"):
+        sim.trial(u, u, (1, 8, 2, 8), ext=np.ones(3))
+    with pytest.raises(ValueError, match="ext"):
+        sim.trial(u, u, (1, 8, 2, 8), ext=np.full(8, np.nan))
+    with pytest.raises(ValueError, match="model_params"):
+        sim.trial(u, u, (1, 8, 2, 8), model_params=np.ones(11))
+    with pytest.raises(ValueError, match="noise"):
+        sim.trial(u, u, (1, 8, 2, 8), noise=np.ones((3, 4)))

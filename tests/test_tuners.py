@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import ilc_gym
 from agents.base import BudgetedSimulator, BudgetExceeded, EnvConfig, TuningResult
 from agents.evaluate import evaluate
 from agents.grid import GridTuner, grid_levels, grid_points, levels_for_budget
@@ -98,3 +99,27 @@ def test_evaluate_scores_gains_and_flags_floor_wiggle_as_tolerant_monotone():
     np.testing.assert_allclose(ev["final_e_max"], 4.11e-6, rtol=1e-2)
     assert not ev["monotone"] and ev["monotone_tol"]
     np.testing.assert_allclose(ev["peak_e_max"], ev["e0"], rtol=0)
+
+
+def test_invalid_runs_are_refused_before_anything_is_charged():
+    bsim = BudgetedSimulator(EnvConfig.from_env_kwargs({"n_samples": 201, "budget": 5}), 10)
+    with pytest.raises(ValueError, match="n_trials"):
+        bsim.run((1, 8, 2, 8), -100)
+    with pytest.raises(ValueError, match="Lp"):
+        bsim.run((1, 8, -2, 8))
+    with pytest.raises(ValueError, match="gains"):
+        bsim.run_batch(np.ones((2, 3)))
+    assert bsim.spent == 0 and bsim.remaining == 10
+
+
+def test_policy_evaluation_runs_the_whole_horizon_past_the_registered_time_limit():
+    # the registered TimeLimit is 40 trials; a 45-trial evaluation must not be cut at 40
+    from agents.evaluate import rollout_policy
+
+    class Constant:
+        def predict(self, obs, deterministic=True):
+            return ilc_gym.gains_to_action((1, 8, 2, 8)), None
+
+    e, schedule, div = rollout_policy(Constant(), {"budget": 45, "n_samples": 201})
+    assert div is None and e.shape == (45,) and schedule.shape == (45, 4)
+    assert e[-1] < 1e-3  # a real trial, not the divergence-bound padding
