@@ -47,7 +47,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ilc_gym.gains import validate_gains
-from ilc_gym.reward import RewardConfig, episode_return
+from ilc_gym.reward import RewardConfig, episode_return, is_monotone
 from ilc_gym.simulator import BatchResult, ILCResult, ILCSimulator
 
 __all__ = [
@@ -200,8 +200,7 @@ def registered_kwargs(env_id: str) -> dict[str, Any]:
 
 def monotone_tolerant(e_max: np.ndarray, tol: float) -> bool:
     """True if no trial-to-trial rise of e_l^max exceeds ``tol`` [rad] (the floor)."""
-    e = np.asarray(e_max, dtype=np.float64)
-    return bool(np.all(np.diff(e) <= tol))
+    return is_monotone(e_max, tol)
 
 
 def history_summary(e_max: np.ndarray, diverged_at: int | None, floor_tol: float) -> dict[str, Any]:
@@ -211,7 +210,7 @@ def history_summary(e_max: np.ndarray, diverged_at: int | None, floor_tol: float
         "e0": float(e[0]),
         "final": float(e[-1]),
         "peak": float(e.max()),
-        "monotone": bool(diverged_at is None and np.all(np.diff(e) <= 0.0)),
+        "monotone": diverged_at is None and is_monotone(e),
         "monotone_tol": bool(diverged_at is None and monotone_tolerant(e, floor_tol)),
         "diverged_at": None if diverged_at is None else int(diverged_at),
     }

@@ -26,6 +26,7 @@ import numpy as np
 
 from agents.base import EnvConfig, TuningResult, monotone_tolerant
 from ilc_gym.gains import GainSpace
+from ilc_gym.reward import is_monotone
 
 __all__ = ["GainsPolicy", "PolicyPredictor", "evaluate", "rollout_policy"]
 
@@ -114,7 +115,7 @@ def _metrics(e: np.ndarray, diverged_at: int | None, gains: np.ndarray, cfg: Env
         "e0": float(e[0]),
         "final_e_max": float(e[-1]),
         "peak_e_max": float(e.max()),  # e^max = max_l e_l^max (section 4)
-        "monotone": bool(not diverged and np.all(np.diff(e) <= 0.0)),
+        "monotone": (not diverged) and is_monotone(e),
         "monotone_tol": bool(not diverged and monotone_tolerant(e, cfg.floor_tol)),
         "diverged": diverged,
         "diverged_at": diverged_at,

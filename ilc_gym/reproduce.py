@@ -36,6 +36,7 @@ from ilc_gym.reproduce_report import (
     render_report,
     render_table,
 )
+from ilc_gym.reward import is_monotone
 from ilc_gym.simulator import ILCSimulator
 
 __all__ = [
@@ -175,10 +176,7 @@ _READING_GAINS = [(0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 2, 8)] + FIGURES["7a"][1]
 
 
 # -- verdicts --------------------------------------------------------------------------
-def monotone(e: np.ndarray, atol: float = 0.0) -> bool:
-    """True if e_{l+1} <= e_l + atol for every l (atol = 0: strictly non-increasing)."""
-    e = np.asarray(e, dtype=np.float64)
-    return bool(np.all(np.diff(e) <= atol))
+monotone = is_monotone  # e_{l+1} <= e_l + atol for every l, ilc_gym.reward
 
 
 def monotone_above_floor(e: np.ndarray, floor: float = MONO_FLOOR) -> bool:

@@ -23,7 +23,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RewardConfig", "episode_return", "trial_reward"]
+__all__ = ["RewardConfig", "episode_return", "is_monotone", "trial_reward"]
+
+
+def is_monotone(e_max: np.ndarray, atol: float = 0.0) -> bool:
+    """True if e_{l+1}^max <= e_l^max + atol for every l (atol = 0: non-increasing).
+
+    The one definition of monotone convergence used by the simulator's results, the
+    tuners, the referee and the paper reproduction (``atol`` > 0 ignores rises at the
+    numerical floor).
+    """
+    return bool(np.all(np.diff(np.asarray(e_max, dtype=np.float64)) <= atol))
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from ilc_gym import kernel
 from ilc_gym.gains import validate_gains, validate_schedule
 from ilc_gym.model import FRICTION_MODELS, N_KERNEL_PARAMS, Planar2LinkModel, make_model
 from ilc_gym.params import ArmParams
+from ilc_gym.reward import is_monotone
 from ilc_gym.trajectory import DesiredTrajectory, get_trajectory
 
 __all__ = [
@@ -88,7 +89,7 @@ class ILCResult:
     @property
     def monotone(self) -> bool:
         """True if e_l^max never rises from one trial to the next (and no divergence)."""
-        return bool(not self.diverged and np.all(np.diff(self.e_max) <= 0.0))
+        return not self.diverged and is_monotone(self.e_max)
 
     @property
     def peak(self) -> float:
