@@ -57,14 +57,13 @@ def bench_env(
     g_env = TT3000ILCEnv(n_samples=n_samples).core.space.to_gains(action)  # the env's gains
     n = sim.n_samples
     q = np.empty((n, 4))
-    u_buf = [np.zeros((n, 2)), np.empty((n, 2))]
-    w_buf = [np.zeros((n, 2)), np.empty((n, 2))]
+    u_next, w_next = np.empty((n, 2)), np.empty((n, 2))
     stats = np.zeros(kernel.N_STATS)
     no_noise = np.zeros((0, 4))
 
     def raw_kernel() -> None:
-        u, u_nx = np.zeros((n, 2)), u_buf[1]
-        w, w_nx = np.zeros((n, 2)), w_buf[1]
+        u, u_nx = np.zeros((n, 2)), u_next
+        w, w_nx = np.zeros((n, 2)), w_next
         for _ in range(budget):
             kernel.trial(
                 sim.pt, sim.pe, sim.traj, sim.h, sim.x0, u, w, g_env, sim.current_operator,

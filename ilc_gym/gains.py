@@ -97,6 +97,6 @@ class GainSpace:
         g = validate_gains(gains)
         if np.any(g > self.g_max):
             raise ValueError(f"gains must be <= g_max = {self.g_max}, got {g.tolist()}")
-        x = np.log1p(g / self.g_max * math.expm1(self.decades * math.log(10.0)))
-        x /= self.decades * math.log(10.0)
+        x = np.log1p(g / self.g_max * self._span)
+        x /= self._rate
         return (2.0 * x - 1.0).astype(np.float32)

@@ -14,7 +14,7 @@ import numpy as np
 
 from ilc_gym import kernel
 from ilc_gym.gains import validate_gains, validate_schedule
-from ilc_gym.model import FRICTION_MODELS, N_KERNEL_PARAMS, Planar2LinkModel, make_model
+from ilc_gym.model import N_KERNEL_PARAMS, Planar2LinkModel, make_model
 from ilc_gym.params import ArmParams
 from ilc_gym.reward import is_monotone
 from ilc_gym.trajectory import DesiredTrajectory, get_trajectory
@@ -204,8 +204,6 @@ class ILCSimulator:
         joint_limits: object = None,
         load_torque: object = (0.0, 0.0),
     ) -> None:
-        if friction not in FRICTION_MODELS:
-            raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
         if operator not in OPERATOR_POINTS:
             raise ValueError(f"operator must be one of {OPERATOR_POINTS}, got {operator!r}")
         self.n_samples = _check_int(n_samples, "n_samples", MIN_N_SAMPLES)
