@@ -105,6 +105,19 @@ class HeuristicTuner:
                 return -e["score"]
             return e[c.feedback_select] if e["diverged_at"] is None else np.inf
 
+        def ladder_runs(base: dict[str, Any], idx: int, values: tuple[float, ...], stage: str):
+            """Runs of ``base`` with gain ``idx`` set to each value in turn, lazily, while
+            the budget lasts (a run that does not fit sets ``out_of_budget``)."""
+            nonlocal out_of_budget
+            for v in values:
+                g = list(base["gains"])
+                g[idx] = v
+                e = try_gains(tuple(g), stage)
+                if e is None:
+                    out_of_budget = True
+                    return
+                yield e
+
         current = try_gains((0.0, 0.0, 0.0, 0.0), "zeros")  # stage 1
         if current is None:
             raise BudgetExceeded(f"heuristic: budget {budget} < one run of {cfg.horizon} trials")
@@ -116,13 +129,7 @@ class HeuristicTuner:
             if current["e0"] <= c.e0_accept or out_of_budget:
                 break
             best = current
-            for v in ladder:
-                g = list(current["gains"])
-                g[idx] = v
-                e = try_gains(tuple(g), stage)
-                if e is None:
-                    out_of_budget = True
-                    break
+            for e in ladder_runs(current, idx, ladder, stage):
                 if feedback_key(e) < feedback_key(best):
                     best = e
                 if e["e0"] <= c.e0_accept:
@@ -135,15 +142,7 @@ class HeuristicTuner:
         for stage, idx, ladder in (("Lp", 2, c.lp_ladder), ("Lv", 3, c.lv_ladder)):
             if good(current) or out_of_budget:
                 break
-            cands = []
-            for v in ladder:
-                g = list(current["gains"])
-                g[idx] = v
-                e = try_gains(tuple(g), stage)
-                if e is None:
-                    out_of_budget = True
-                    break
-                cands.append(e)
+            cands = list(ladder_runs(current, idx, ladder, stage))
             ok = [e for e in cands if good(e)] or [e for e in cands if admissible(e)]
             if ok:
                 current = min(ok, key=lambda e: e["final"])  # min keeps the first on ties
