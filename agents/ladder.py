@@ -69,6 +69,11 @@ __all__ = [
 ]
 
 DEFAULT_BUDGETS = (200, 1000, 5000, 20000)
+#: method -> largest budget it runs at. Optuna's GP sampler refits its Gaussian process
+#: on every finished trial before each ask (cost ~ n^3 in the n trials so far): a
+#: 5,000-trial run (125 candidates) takes about a minute on this machine, a 20,000-trial
+#: one would take an estimated 10-20 (and BO is the tool for *few* expensive trials).
+DEFAULT_MAX_BUDGET: dict[str, int] = {"optuna-gp": 5000}
 #: [return units] a run is "at target" within this of the best known return
 DEFAULT_MARGIN = 1.0
 #: env id -> {label: gains (Kp, Kv, Lp, Lv)}: reference points of the "best known" return
@@ -102,13 +107,20 @@ class LadderConfig:
     """env kwargs of every run and of the referee"""
     rl_overrides: dict[str, Any] | None = None
     """overrides of the RL hyperparameters (e.g. a small net for CI)"""
+    max_budget: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_MAX_BUDGET))
+    """method -> largest budget it runs at (budgets above are skipped for it)"""
+
+    def budgets_of(self, method: str) -> list[int]:
+        """The ladder budgets that ``method`` runs at, ascending."""
+        cap = self.max_budget.get(method)
+        return [b for b in sorted(self.budgets) if cap is None or b <= cap]
 
     def jobs(self) -> list[tuple[str, int, int]]:
         """(method, budget, seed) of every run, smallest budgets first."""
         out = []
         for b in sorted(self.budgets):
             n = self.seeds if b <= self.small_max else self.seeds_large
-            out += [(m, b, s) for m in self.methods for s in range(n)]
+            out += [(m, b, s) for m in self.methods if b in self.budgets_of(m) for s in range(n)]
         return out
 
 
@@ -225,14 +237,16 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
                 "trials_spent": [int(r["trials_spent"]) for r in rs],
                 "at_target": float(np.mean(ret >= target)),
             }  # fmt: skip
-        top = [r for r in records if r["method"] == m and r["budget"] == budgets[-1]]
+        own = cfg.budgets_of(m)
+        top = [r for r in records if r["method"] == m and r["budget"] == own[-1]]
         firsts = [_first_at(r["curve"], target) for r in top]
         reached = [f for f in firsts if f is not None]
         med = float(np.median(reached)) if len(reached) * 2 > len(firsts) else None
         aware = next((b for b in budgets if per[m].get(str(b), {}).get("at_target", 0) >= 0.5),
                      None)  # fmt: skip
         ttt[m] = {"anytime_median": med, "anytime_reached": len(reached), "n_seeds": len(firsts),
-                  "anytime_per_seed": firsts, "budget_aware": aware}  # fmt: skip
+                  "anytime_per_seed": firsts, "anytime_budget": own[-1],
+                  "budget_aware": aware}  # fmt: skip
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
             "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
             "total_wall_time": float(sum(r["wall_time"] for r in records))}  # fmt: skip
@@ -261,15 +275,17 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
             spent = str(sp[0]) if min(sp) == max(sp) else f"{min(sp)}-{max(sp)}"
             lines.append(f"| {m} | {b} | {p['n_seeds']} | {_ci(p['IQM'])} | {_ci(p['mean'])} "
                          f"| {spent} | {p['at_target']:.2f} |")  # fmt: skip
-    top = s["budgets"][-1]
-    lines += ["", f"Trials to target (anytime: in the budget-{top} runs; budget-aware: the "
-              "smallest budget where half the seeds' final results are at target).", "",
-              "| method | anytime, median | seeds reaching it | budget-aware |",
-              "|---|---|---|---|"]  # fmt: skip
+    lines += ["", "Trials to target (anytime: in each method's largest-budget runs; "
+              "budget-aware: the smallest budget where half the seeds' final results are at "
+              "target).", "",
+              "| method | largest budget | anytime, median | seeds reaching it | budget-aware |",
+              "|---|---|---|---|---|"]  # fmt: skip
     for m, t in s["trials_to_target"].items():
+        top = t["anytime_budget"]
         med = f"{t['anytime_median']:.0f}" if t["anytime_median"] is not None else f"> {top}"
         aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
-        lines.append(f"| {m} | {med} | {t['anytime_reached']}/{t['n_seeds']} | {aware} |")
+        lines.append(f"| {m} | {top} | {med} | {t['anytime_reached']}/{t['n_seeds']} "
+                     f"| {aware} |")  # fmt: skip
     text = "\n".join(lines) + "\n"
     (out / "ladder.md").write_text(text)
     _plot(records, s, cfg, out)
@@ -287,10 +303,12 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     for m in cfg.methods:
         curves = []
-        for r in (r for r in records if r["method"] == m and r["budget"] == top):
+        own = cfg.budgets_of(m)[-1]  # a capped method's curve ends at its own largest budget
+        for r in (r for r in records if r["method"] == m and r["budget"] == own):
             y = np.full(grid.shape, np.nan)
             for t, sc in r["curve"]:
                 y[grid >= t] = sc
+            y[grid > own] = np.nan
             curves.append(y)
         if not curves:
             continue
@@ -305,6 +323,8 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
                     fmt="o", ms=3, color=line.get_color(), capsize=2)  # fmt: skip
         ret = np.array([r["episode_return"] for r in records
                         if r["method"] == m and r["budget"] == top])  # fmt: skip
+        if ret.size == 0:  # capped below the largest budget: not in the profile
+            continue
         taus = np.linspace(s["target"] - 60, s["best_known"], 121)
         prof, lo, hi = stats.performance_profile(ret, taus, reps=500)
         ax2.plot(taus, prof, color=line.get_color(), lw=1.3, label=m)
@@ -344,6 +364,15 @@ def main(argv: list[str] | None = None) -> int:
         default=DEFAULT_MARGIN,
         help="return units below the best known return that count as at target",
     )
+    p.add_argument(
+        "--max-budget",
+        nargs="*",
+        default=None,
+        metavar="METHOD=N",
+        help="largest budget per method (default: "
+        + ", ".join(f"{k}={v}" for k, v in DEFAULT_MAX_BUDGET.items())
+        + "); give none to lift every cap",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/ladder"))
     p.add_argument("--rl-net-arch", type=int, nargs="+", default=None,
                    help="override the RL policies' hidden layers (e.g. for CI)")  # fmt: skip
@@ -364,12 +393,20 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}")
     if min(args.budgets) < 1 or min(args.seeds, args.seeds_large) < 1 or args.margin < 0:
         p.error("--budgets and --seeds must be >= 1, --margin >= 0")
+    caps = dict(DEFAULT_MAX_BUDGET)
+    if args.max_budget is not None:
+        caps = {}
+        for item in args.max_budget:
+            name, _, n = item.partition("=")
+            if name not in ALL_METHODS or not n.isdigit() or int(n) < 1:
+                p.error(f"--max-budget takes METHOD=N with a method id and N >= 1, got {item!r}")
+            caps[name] = int(n)
     cfg = LadderConfig(
         methods=list(dict.fromkeys(args.methods)), budgets=sorted(set(args.budgets)),
         seeds=args.seeds, seeds_large=args.seeds_large, small_max=args.small_max,
         margin=args.margin, env_kwargs=env_kwargs_from_args(p, args),
         rl_overrides=None if args.rl_net_arch is None
-        else {"policy_kwargs": {"net_arch": args.rl_net_arch}},
+        else {"policy_kwargs": {"net_arch": args.rl_net_arch}}, max_budget=caps,
     )  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")

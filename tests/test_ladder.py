@@ -114,3 +114,19 @@ def test_shards_split_the_jobs_and_a_full_rerun_skips_them(tmp_path, monkeypatch
     assert sorted(keys) == sorted(cfg.jobs()) and len(set(keys)) == len(keys)
     monkeypatch.setattr(ladder, "run_job", lambda *a, **k: pytest.fail("must skip"))
     assert len(ladder.run_ladder(cfg, tmp_path, progress=False)) == len(cfg.jobs())
+
+
+def test_a_capped_method_skips_the_budgets_above_its_cap(tmp_path):
+    cfg = _cfg(methods=("grid", "optuna-tpe"))
+    cfg.max_budget = {"optuna-tpe": 20}
+    jobs = cfg.jobs()
+    assert {b for m, b, _ in jobs if m == "optuna-tpe"} == {20}
+    assert {b for m, b, _ in jobs if m == "grid"} == {20, 60}
+    records = ladder.run_ladder(cfg, tmp_path, progress=False)
+    summary = ladder.summarize(records, cfg, reps=50)
+    assert set(summary["per_budget"]["optuna-tpe"]) == {"20"}
+    # trials-to-target of a capped method is read in its own largest-budget runs
+    assert summary["trials_to_target"]["optuna-tpe"]["anytime_budget"] == 20
+    assert summary["trials_to_target"]["optuna-tpe"]["n_seeds"] == 3
+    text = ladder.write_outputs(records, summary, cfg, tmp_path)
+    assert "| optuna-tpe | 20 |" in text and "| optuna-tpe | 60 |" not in text
