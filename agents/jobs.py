@@ -145,9 +145,12 @@ def run_jobs(
     executor: str = "local",
     workers: int | None = None,
     address: str | None = None,
+    job: Callable[[dict[str, Any]], dict[str, Any]] = run_job,
 ) -> None:
-    """Run every spec through :func:`run_job`; ``on_done(row)`` as each one finishes.
+    """Run every spec through ``job``; ``on_done(row)`` as each one finishes.
 
+    ``job`` (default :func:`run_job`) must be a module-level function (pool workers and
+    Ray tasks import it by name) and a pure function of its spec.
     ``KeyboardInterrupt`` stops the pool or the Ray tasks and propagates; whatever
     ``on_done`` received before stays written.
     """
@@ -156,16 +159,16 @@ def run_jobs(
         return
     if executor == "local":
         for spec in specs:
-            on_done(run_job(spec))
+            on_done(job(spec))
     elif executor == "process":
-        _run_process_pool(specs, on_done, workers)
+        _run_process_pool(specs, on_done, workers, job)
     elif executor == "ray":
-        _run_ray(specs, on_done, workers, address)
+        _run_ray(specs, on_done, workers, address, job)
     else:
         raise UsageError("--executor", f"must be one of {EXECUTORS}, got {executor!r}")
 
 
-def _run_process_pool(specs: list, on_done: Callable, workers: int | None) -> None:
+def _run_process_pool(specs: list, on_done: Callable, workers: int | None, job: Callable) -> None:
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -173,7 +176,7 @@ def _run_process_pool(specs: list, on_done: Callable, workers: int | None) -> No
     # spawn: no fork of a process that holds numba / torch threads
     pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint)
     try:
-        pending = {pool.submit(run_job, s) for s in specs}
+        pending = {pool.submit(job, s) for s in specs}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
@@ -186,7 +189,9 @@ def _run_process_pool(specs: list, on_done: Callable, workers: int | None) -> No
     pool.shutdown()
 
 
-def _run_ray(specs: list, on_done: Callable, workers: int | None, address: str | None) -> None:
+def _run_ray(
+    specs: list, on_done: Callable, workers: int | None, address: str | None, job: Callable
+) -> None:
     try:
         import ray
     except ImportError:
@@ -201,7 +206,7 @@ def _run_ray(specs: list, on_done: Callable, workers: int | None, address: str |
         elif workers:
             kw["num_cpus"] = workers
         ray.init(**kw)
-    task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+    task = ray.remote(num_cpus=1, max_retries=0)(job)
     refs = [task.remote(s) for s in specs]
     try:
         pending = list(refs)

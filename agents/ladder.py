@@ -167,32 +167,62 @@ def run_job(
     }  # fmt: skip
 
 
+def run_spec(spec: dict[str, Any]) -> dict[str, Any]:
+    """:func:`run_job` of a plain-dict spec (what a pool worker or a Ray task is sent)."""
+    return run_job(spec["method"], spec["budget"], spec["seed"], spec["env_kwargs"],
+                   Path(spec["run_dir"]), spec["rl_overrides"])  # fmt: skip
+
+
 def run_ladder(
-    cfg: LadderConfig, out: Path, *, progress: bool = True, shard: tuple[int, int] = (0, 1)
+    cfg: LadderConfig,
+    out: Path,
+    *,
+    progress: bool = True,
+    shard: tuple[int, int] = (0, 1),
+    executor: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume) the jobs of ``cfg`` under ``out``; return their records.
 
-    ``shard=(k, n)`` runs only every n-th job from the k-th on, so that n processes can
-    share one ``out`` (each job is its own file); the default runs every job.
+    Finished jobs (their files under ``out/jobs``) are skipped. The others run on
+    ``executor`` (:func:`agents.jobs.run_jobs`: ``"local"``, a ``"process"`` pool of
+    ``workers``, or ``"ray"`` tasks, on the cluster at ``address`` if given); each
+    result is written by this process the moment it arrives, and a result does not
+    depend on where its job ran. ``shard=(k, n)`` keeps only every n-th job from the
+    k-th on, so that n independent processes can share one ``out``.
     """
+    from agents.jobs import run_jobs
+
     k, n = shard
     if not (isinstance(k, int) and isinstance(n, int) and 0 <= k < n):
         raise ValueError(f"shard must be (k, n) with 0 <= k < n, got {shard!r}")
     store = JobStore(out / "jobs")
     jobs = cfg.jobs()
-    records = []
-    for i, (m, b, s) in enumerate(jobs):
-        if i % n != k:
-            continue
-        key = job_key(m, b, s)
-        rec, ran = store.run(key, lambda m=m, b=b, s=s, key=key: run_job(
-            m, b, s, cfg.env_kwargs, out / "runs" / key, cfg.rl_overrides))  # fmt: skip
-        records.append(rec)
+    mine = [(i, job_key(m, b, s), (m, b, s)) for i, (m, b, s) in enumerate(jobs) if i % n == k]
+    records: dict[str, dict[str, Any]] = {}
+    for i, key, _ in mine:
+        if store.done(key):
+            records[key] = store.load(key)
+            if progress:
+                print(f"[{i + 1}/{len(jobs)}] {key}: done before, skipped", file=sys.stderr)
+    todo = [{"method": m, "budget": b, "seed": s, "env_kwargs": cfg.env_kwargs,
+             "run_dir": str((out / "runs" / key).resolve()), "rl_overrides": cfg.rl_overrides,
+             "key": key, "index": i}
+            for i, key, (m, b, s) in mine if key not in records]  # fmt: skip
+    index = {spec["key"]: spec["index"] for spec in todo}
+
+    def on_done(rec: dict[str, Any]) -> None:
+        key = job_key(rec["method"], rec["budget"], rec["seed"])
+        store.save(key, rec)
+        records[key] = rec
         if progress:
-            state = f"{rec['wall_time']:.1f} s" if ran else "done before, skipped"
-            print(f"[{i + 1}/{len(jobs)}] {key}: return {rec['episode_return']:.2f}, "
-                  f"trials {rec['trials_spent']}/{b} ({state})", file=sys.stderr)  # fmt: skip
-    return records
+            print(f"[{index[key] + 1}/{len(jobs)}] {key}: return {rec['episode_return']:.2f}, "
+                  f"trials {rec['trials_spent']}/{rec['budget']} ({rec['wall_time']:.1f} s)",
+                  file=sys.stderr)  # fmt: skip
+
+    run_jobs(todo, on_done, executor=executor, workers=workers, address=address, job=run_spec)
+    return [records[key] for _, key, _ in mine]
 
 
 def best_known(records: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> tuple[float, str]:
@@ -348,6 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym ladder``."""
     from agents.cli import add_env_arguments, env_kwargs_from_args
     from agents.compare import ALL_METHODS
+    from agents.jobs import EXECUTORS
 
     argv = sys.argv[1:] if argv is None else list(argv)
     p = argparse.ArgumentParser(prog="ilc-gym ladder", description=__doc__,
@@ -376,6 +407,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs/ladder"))
     p.add_argument("--rl-net-arch", type=int, nargs="+", default=None,
                    help="override the RL policies' hidden layers (e.g. for CI)")  # fmt: skip
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=EXECUTORS,
+        help="where the jobs run: one after the other here, a process pool, or Ray tasks",
+    )
+    p.add_argument("--workers", type=int, default=None, help="process-pool or Ray workers")
+    p.add_argument("--address", default=None, help="Ray cluster address (e.g. auto)")
     p.add_argument(
         "--shard",
         default="0/1",
@@ -411,7 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
-    records = run_ladder(cfg, args.out, shard=shard)
+    records = run_ladder(cfg, args.out, shard=shard, executor=args.executor,
+                         workers=args.workers, address=args.address)  # fmt: skip
     if shard[1] > 1:
         print(
             f"shard {args.shard}: {len(records)} jobs done in {time.perf_counter() - t0:.1f} s;"

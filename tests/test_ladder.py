@@ -130,3 +130,17 @@ def test_a_capped_method_skips_the_budgets_above_its_cap(tmp_path):
     assert summary["trials_to_target"]["optuna-tpe"]["n_seeds"] == 3
     text = ladder.write_outputs(records, summary, cfg, tmp_path)
     assert "| optuna-tpe | 20 |" in text and "| optuna-tpe | 60 |" not in text
+
+
+def test_a_process_pool_gives_the_records_of_a_local_run(tmp_path):
+    cfg = _cfg(methods=("grid", "optuna-tpe"), budgets=(20,))
+    cfg.seeds = 2
+    local = ladder.run_ladder(cfg, tmp_path / "local", progress=False)
+    pool = ladder.run_ladder(cfg, tmp_path / "pool", progress=False, executor="process",
+                             workers=2)  # fmt: skip
+
+    def strip(records):
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in records]
+
+    assert strip(pool) == strip(local)  # same order (the ladder's), same bits
+    assert len(list((tmp_path / "pool" / "jobs").glob("*.json"))) == len(cfg.jobs())
