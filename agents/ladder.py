@@ -378,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym ladder``."""
     from agents.cli import add_env_arguments, env_kwargs_from_args
     from agents.compare import ALL_METHODS
-    from agents.jobs import EXECUTORS
+    from agents.jobs import EXECUTORS, prepare_out
 
     argv = sys.argv[1:] if argv is None else list(argv)
     p = argparse.ArgumentParser(prog="ilc-gym ladder", description=__doc__,
@@ -405,6 +405,11 @@ def main(argv: list[str] | None = None) -> int:
         + "); give none to lift every cap",
     )
     p.add_argument("--out", type=Path, default=Path("runs/ladder"))
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="clear --out first if it holds another task's results (refused otherwise)",
+    )
     p.add_argument("--rl-net-arch", type=int, nargs="+", default=None,
                    help="override the RL policies' hidden layers (e.g. for CI)")  # fmt: skip
     p.add_argument(
@@ -447,7 +452,10 @@ def main(argv: list[str] | None = None) -> int:
         rl_overrides=None if args.rl_net_arch is None
         else {"policy_kwargs": {"net_arch": args.rl_net_arch}}, max_budget=caps,
     )  # fmt: skip
-    args.out.mkdir(parents=True, exist_ok=True)
+    # the folder belongs to one task (env kwargs, RL overrides): methods, budgets and seeds
+    # may grow on a rerun, but results of another task are never mixed in
+    prepare_out(args.out, {"command": "ladder", "env_kwargs": cfg.env_kwargs,
+                           "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite)  # fmt: skip
     (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     records = run_ladder(cfg, args.out, shard=shard, executor=args.executor,

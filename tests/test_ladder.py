@@ -144,3 +144,21 @@ def test_a_process_pool_gives_the_records_of_a_local_run(tmp_path):
 
     assert strip(pool) == strip(local)  # same order (the ladder's), same bits
     assert len(list((tmp_path / "pool" / "jobs").glob("*.json"))) == len(cfg.jobs())
+
+
+def test_the_cli_refuses_to_mix_another_tasks_results_into_its_out(tmp_path, capsys):
+    from ilc_gym.cli import main
+
+    out = str(tmp_path / "l")
+    base = ["ladder", "--methods", "grid", "--budgets", "20", "--seeds", "1", "--out", out]
+    assert main([*base, "--env-kwargs", json.dumps(ENV)]) == 0
+    first = (tmp_path / "l" / "ladder.json").read_text()
+    # more seeds of the same task: a resume that extends it
+    assert main([*base[:-4], "--seeds", "2", "--out", out, "--env-kwargs", json.dumps(ENV)]) == 0
+    assert len(list((tmp_path / "l" / "jobs").glob("*.json"))) == 2
+    other = dict(ENV, friction="sign")
+    capsys.readouterr()
+    assert main([*base, "--env-kwargs", json.dumps(other)]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert main([*base, "--env-kwargs", json.dumps(other), "--overwrite"]) == 0
+    assert (tmp_path / "l" / "ladder.json").read_text() != first
