@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sensitivity": ("agents.sensitivity", "return around given gains: each gain x 1/4 .. 4"),
     "ladder": ("agents.ladder", "every tuner at several budgets; trials-to-target (resumable)"),
     "rl-search": ("agents.rl_search", "Optuna search of PPO/SAC/TD3 hyperparameters (rl-zoo3 way)"),
+    "study": ("agents.study", "the tuner study in named resumable parts, and its results page"),
 }
 
 

@@ -1,0 +1,224 @@
+"""``ilc-gym study``: the tuner study of issue 12, in named resumable parts, and its index.
+
+The study is a handful of long commands. Each *part* below is one or more ``ilc-gym``
+commands with fixed arguments, writing into its own folder under ``--root`` (default
+``experiments/results``, where the committed study lives). Every command it runs is
+itself resumable (finished jobs are files, written atomically, and a rerun skips them),
+so a part stopped at any point (Ctrl-C, a killed session) resumes where it was when it
+is run again; ``ilc-gym study run all`` runs the parts that are not finished yet.
+
+- ``ilc-gym study``: the parts, their commands, and whether each is finished;
+- ``ilc-gym study run PART [PART ...]`` (or ``all``): run them; the wall time of each
+  sitting is added to ``<part folder>/wall_time.json``;
+- ``ilc-gym study index``: write the study's results page, ``<root>/STUDY.md``: the
+  headline tables and plots of every finished part, each with the command that made it.
+
+Sizes (budgets, seeds, draws) are chosen so that each part fits in one sitting on the
+project's 2-core machine; the index states the measured wall time of each part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from agents.jobs import atomic_write_text
+
+__all__ = ["PARTS", "Part", "index", "main", "run_part"]
+
+
+@dataclass(frozen=True)
+class Part:
+    """One resumable part of the study."""
+
+    folder: str
+    """output folder under the root"""
+    commands: tuple[tuple[str, ...], ...]
+    """``ilc-gym`` argv lists; ``{out}`` is replaced by the part's folder"""
+    done_file: str
+    """file (relative to the folder) whose presence means the part is finished"""
+    what: str
+    """one line for the listing"""
+
+
+_LADDER_NOTE = "every method at 200/1,000/5,000/20,000 trials, 10 seeds up to 1,000, 5 above"
+
+PARTS: dict[str, Part] = {
+    "ladder-digital": Part(
+        "ladder_digital",
+        (
+            (
+                "ladder",
+                "--preset",
+                "digital",
+                "--executor",
+                "process",
+                "--workers",
+                "2",
+                "--out",
+                "{out}",
+            ),
+        ),
+        "ladder.json",
+        f"budget ladder on TT3000DigitalILC-v0: {_LADDER_NOTE}",
+    ),
+    "ladder-v0": Part(
+        "ladder_v0",
+        (("ladder", "--executor", "process", "--workers", "2", "--out", "{out}"),),
+        "ladder.json",
+        f"budget ladder on TT3000ILC-v0: {_LADDER_NOTE}",
+    ),
+}
+
+
+def _argv(part: Part, root: Path) -> list[list[str]]:
+    out = str(root / part.folder)
+    return [[a.replace("{out}", out) for a in cmd] for cmd in part.commands]
+
+
+def _wall(folder: Path) -> float | None:
+    f = folder / "wall_time.json"
+    if not f.is_file():
+        return None
+    return float(sum(s["seconds"] for s in json.loads(f.read_text())["sittings"]))
+
+
+def run_part(name: str, root: Path) -> int:
+    """Run (or resume) part ``name``; returns the first non-zero exit status, else 0."""
+    from ilc_gym.cli import main as cli
+
+    part = PARTS[name]
+    folder = root / part.folder
+    t0 = time.perf_counter()
+    status = 0
+    for argv in _argv(part, root):
+        print(f"ilc-gym study: [{name}] ilc-gym {shlex.join(argv)}", file=sys.stderr)
+        status = cli(argv)
+        if status:
+            break
+    f = folder / "wall_time.json"
+    log = json.loads(f.read_text()) if f.is_file() else {"sittings": []}
+    log["sittings"].append({"seconds": round(time.perf_counter() - t0, 1), "status": status,
+                            "started": time.strftime("%Y-%m-%d %H:%M:%S")})  # fmt: skip
+    atomic_write_text(f, json.dumps(log, indent=1) + "\n")
+    return status
+
+
+# -- the index page -------------------------------------------------------------------
+def _ci(t: list[float]) -> str:
+    return f"{t[0]:.1f} [{t[1]:.1f}, {t[2]:.1f}]"
+
+
+def _ladder_section(name: str, folder: Path) -> list[str]:
+    d = json.loads((folder / "ladder.json").read_text())
+    s = d["summary"]
+    budgets = [str(b) for b in s["budgets"]]
+    lines = [
+        f"Best known return {s['best_known']:.2f} ({s['best_known_source']}); target "
+        f"{s['target']:.2f} (best known - {s['margin']}). Final returns as the referee "
+        "scores them; IQM over seeds with its 95 % stratified bootstrap interval; seeds per "
+        "cell in `ladder.md`.",
+        "",
+        "| method | " + " | ".join(f"{b} trials" for b in budgets)
+        + " | trials to target (anytime, median) | budget-aware |",
+        "|---|" + "---|" * (len(budgets) + 2),
+    ]  # fmt: skip
+    for m, per in s["per_budget"].items():
+        cells = [_ci(per[b]["IQM"]) if b in per else "-" for b in budgets]
+        t = s["trials_to_target"][m]
+        top = t.get("anytime_budget", s["budgets"][-1])
+        med = (f"{t['anytime_median']:.0f} ({t['anytime_reached']}/{t['n_seeds']} seeds)"
+               if t["anytime_median"] is not None
+               else f"> {top} ({t['anytime_reached']}/{t['n_seeds']})")  # fmt: skip
+        aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
+        lines.append(f"| {m} | " + " | ".join(cells) + f" | {med} | {aware} |")
+    lines += ["", f"![{name}]({folder.name}/ladder.png)", ""]
+    return lines
+
+
+def index(root: Path) -> str:
+    """The study's results page (markdown) from the finished parts under ``root``."""
+    lines = [
+        "# The tuner study",
+        "",
+        "Generated by `ilc-gym study index` from the committed outputs; each part was made "
+        "by the commands shown (`ilc-gym study run PART` reruns or resumes it). Wall times "
+        "are those measured on the project's shared 2-core machine, informative only.",
+        "",
+        "| part | what | commands | wall time | state |",
+        "|---|---|---|---|---|",
+    ]
+    for name, part in PARTS.items():
+        folder = root / part.folder
+        cmds = "<br>".join(f"`ilc-gym {shlex.join(a)}`" for a in _argv(part, Path(root.name)))
+        wall = _wall(folder)
+        state = "finished" if (folder / part.done_file).is_file() else "not finished"
+        w = f"{wall / 60:.0f} min" if wall is not None else "-"
+        lines.append(f"| `{name}` | {part.what} | {cmds} | {w} | {state} |")
+    lines.append("")
+    for name, part in PARTS.items():
+        folder = root / part.folder
+        if not (folder / part.done_file).is_file():
+            continue
+        lines += [f"## `{name}`: {part.what}", ""]
+        if part.done_file == "ladder.json":
+            lines += _ladder_section(name, folder)
+        else:
+            md = folder / part.done_file.replace(".json", ".md")
+            if md.is_file():
+                lines += [md.read_text().rstrip(), ""]
+            lines += [f"![{name}]({folder.name}/{p.name})" for p in sorted(folder.glob("*.png"))]
+            lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ilc-gym study``."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = argparse.ArgumentParser(prog="ilc-gym study", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("action", nargs="?", default="list", choices=("list", "run", "index"))
+    p.add_argument("parts", nargs="*", metavar="PART",
+                   help=f"with run: parts to run ({', '.join(PARTS)}) or 'all'")  # fmt: skip
+    p.add_argument(
+        "--root",
+        type=Path,
+        default=Path("experiments/results"),
+        help="folder that holds the parts' folders (default experiments/results)",
+    )
+    args = p.parse_args(argv)
+    if args.action == "list":
+        for name, part in PARTS.items():
+            folder = args.root / part.folder
+            state = "finished" if (folder / part.done_file).is_file() else "not finished"
+            print(f"{name:<16} {state:<13} {part.what}")
+            for a in _argv(part, args.root):
+                print(f"{'':<16} ilc-gym {shlex.join(a)}")
+        return 0
+    if args.action == "index":
+        text = index(args.root)
+        atomic_write_text(args.root / "STUDY.md", text)
+        print(f"wrote {args.root / 'STUDY.md'}")
+        return 0
+    names = list(PARTS) if args.parts == ["all"] else args.parts
+    unknown = [n for n in names if n not in PARTS]
+    if not names or unknown:
+        p.error(f"run takes parts among {', '.join(PARTS)} or 'all', got {args.parts or 'none'}")
+    for name in names:
+        part = PARTS[name]
+        if args.parts == ["all"] and (args.root / part.folder / part.done_file).is_file():
+            print(f"ilc-gym study: [{name}] finished, skipped", file=sys.stderr)
+            continue
+        status = run_part(name, args.root)
+        if status:
+            return status
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
