@@ -100,7 +100,10 @@ class TT3000DigitalILCEnv(TT3000ILCEnv):
     ``encoder_counts`` (2**18; 0 = ideal), ``velocity`` ("difference" | "ideal"),
     ``velocity_cutoff`` (100 Hz; 0 = raw), ``q_filter_cutoff`` (20 Hz; 0 = none),
     ``encoder_offset`` ("random" | "zero"). ``measurement_noise`` takes
-    ``[std_q, 0]`` (position noise before quantization). ``info`` also holds the
+    ``[std_q, 0]`` (position noise before quantization). ``robot_family`` ("train" |
+    "heldout" with ``heldout_index``) draws the robot per episode as on ``TT3000ILC-v0``,
+    here with its feedback delay, encoder resolution and position noise too
+    (:mod:`ilc_gym.family`). ``info`` also holds the
     torque counts of eq. (1) (``u_peak``, ``n_torque_violations``, ...).
 
     ```python

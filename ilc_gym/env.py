@@ -132,7 +132,8 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     each off by default, are ``initial_gains="random"`` (the increment mode starts
     at coordinates uniform in [-1, 1]^4), the controller model (``mismatch_*``), and
     per trial the initial-state offset, the load torque and the measurement noise
-    (see Arguments). By default the increment mode starts at the centre of the
+    (see Arguments), and the training robot of ``robot_family="train"`` (drawn right
+    after the initial gains). By default the increment mode starts at the centre of the
     action space (coordinates 0, each gain ~0.61); ``reset(options={"gains": g})``
     sets the initial gains of this episode (absolute mode: only shown in the first
     observation) and ``reset(options={"mismatch_index": k})`` picks member k of the
@@ -196,6 +197,16 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
       :func:`ilc_gym.mismatch.heldout_models` of ``mismatch_heldout_n`` (20) draws
       (own seed, never drawn in training), chosen uniformly by ``np_random`` or by
       ``reset(options={"mismatch_index": k})``.
+    - ``robot_family`` (None | "train" | "heldout"; :mod:`ilc_gym.family`): a robot
+      and task of the TT3000 family per episode: payload, friction scales, model
+      mismatch of Â, trajectory amplitude and speed (eq. 9 scaled), and on the digital
+      task also feedback delay, encoder resolution and position noise (ignored here).
+      "train" draws a training robot from ``np_random`` at every reset, never a held-out
+      one; "heldout" with ``heldout_index`` (0 .. 31) is the fixed held-out draw of that
+      index for the env's life. The draw sets ``plant``, ``model``, ``trajectory`` (and,
+      digital, ``feedback_delay``, ``encoder_counts``, ``measurement_noise``), so those
+      must stay at their defaults, as must ``mismatch_spread``; the reward (``e_floor``)
+      stays the nominal task's. None (default): the nominal robot, bit for bit.
     - ``torque_limits`` (None | [U1^max, U2^max] N m) and ``joint_limits`` (None |
       [[Q1^min, Q1^max], [Q2^min, Q2^max]] rad): eq. (1). The applied torque is
       saturated at U^max; violations terminate the episode unless
@@ -225,6 +236,8 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     |-----|--------|-------|
     | ``model_scale`` | mismatch | (9,) factors model/base of alpha .. g2 (1 where 0) |
     | ``mismatch_index`` | heldout | member of the held-out set |
+    | ``robot`` | robot_family | the episode's :class:`ilc_gym.family.RobotDraw` |
+    | ``heldout_index`` | robot_family="heldout" | the held-out draw's index |
     | ``limit_violation`` | limits | "joint", "torque" or None, this trial |
     | ``n_torque_violations``, ``n_joint_violations`` | limits | grid samples this trial |
     | ``n_torque_violations_total``, ``n_joint_violations_total`` | limits | this episode |
@@ -251,6 +264,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
       (``monotone_tol``, default 2 ``e_floor``); the strict flag is
       ``info["monotone_strict"]``. Rewards and the other observations are unchanged.
       The batched form's default autoreset is next-step (was same-step). See CHANGELOG.md.
+    - v0 (unreleased): the ``robot_family`` option (off by default: numbers unchanged).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -269,6 +283,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self.run = core.make_run(1)
         self._model_scale = np.ones(9)
         self._mismatch_index = -1
+        self._robot = core.robot  # the robot of the family (held-out: fixed), or None
         self._n_torque_total = self._n_joint_total = 0
         self._started = False
         self._done = True
@@ -283,14 +298,18 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self._coords = core.start_coords(self.np_random, options)
         info: dict[str, Any] = {}
         run = self.run
+        if core.family_train:  # a new training robot: its own simulator
+            self._robot = core.draw_robot(self.np_random)
+            run.set_sim(0, self._robot.sim)
+        info.update(core.robot_info(self._robot))
         if core.mismatch:
             run.pe[0], self._model_scale, self._mismatch_index = core.draw_model(
                 self.np_random, options
             )
-            info = self._mismatch_info()
+            info.update(self._mismatch_info())
         elif options and options.get("mismatch_index") is not None:
             raise ValueError('options["mismatch_index"] needs mismatch_split="heldout"')
-        core.draw_offset(self.np_random, run.offset[0])
+        core.draw_offset(self.np_random, run.offset[0], self._robot)
         run.reset(0)  # u_0 = 0
         self._trial = 0
         self._e_prev: float | None = None
@@ -317,7 +336,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         gains = core.space.to_gains(self._coords)
         run = self.run
         if core.per_trial:  # this trial's disturbances, into the learning run's inputs
-            core.draw_trial(self.np_random, run.x0[0], run.ext[0], run.noise[0])
+            core.draw_trial(self.np_random, run.x0[0], run.ext[0], run.noise[0], self._robot)
         run.trial(gains.reshape(1, 4))  # eqs. (10)/(3), then the eq. (2) update
         st = run.stats[0]
         status = int(run.status[0])
@@ -356,6 +375,8 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         if core.mismatch:
             info.update(self._mismatch_info())
+        if self._robot is not None:
+            info.update(core.robot_info(self._robot))
         if core.limits:
             info["limit_violation"] = reason
             info["n_torque_violations"] = n_torque
@@ -379,16 +400,21 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
+        sim = None if self._robot is None else self._robot.sim
         if not self._started:
-            return render_frame(self.core, [], None)
-        return render_frame(self.core, self._e_hist, self.run.q[0] if self._has_q else None)
+            return render_frame(self.core, [], None, sim)
+        q = self.run.q[0] if self._has_q else None
+        return render_frame(self.core, self._e_hist, q, sim)
 
     def close(self) -> None:
         self._done = True
 
 
-def render_frame(core: EnvCore, e_hist: list[float], q: np.ndarray | None) -> np.ndarray:
-    """An RGB frame (H, W, 3) uint8: e_l^max against trial and q against q_d."""
+def render_frame(
+    core: EnvCore, e_hist: list[float], q: np.ndarray | None, sim: object | None = None
+) -> np.ndarray:
+    """An RGB frame (H, W, 3) uint8: e_l^max against trial and q against q_d (of ``sim``,
+    the episode's robot of the family, if given; else the env's simulator)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -401,9 +427,10 @@ def render_frame(core: EnvCore, e_hist: list[float], q: np.ndarray | None) -> np
     ax_e.set_xlabel("trial l")
     ax_e.set_ylabel("e_l^max [rad]")
     ax_e.grid(True, which="both", alpha=0.3)
-    t = core.sim.t
+    sim = core.sim if sim is None else sim
+    t, q_d = sim.t, sim.q_grid
     for j, color in enumerate(("C0", "C1")):
-        ax_q.plot(t, core.q_d[:, j], color=color, ls="--", lw=1, label=f"q_d{j + 1}")
+        ax_q.plot(t, q_d[:, j], color=color, ls="--", lw=1, label=f"q_d{j + 1}")
         if q is not None:
             ax_q.plot(t, q[:, j], color=color, lw=1, label=f"q{j + 1}")
     if e_hist:

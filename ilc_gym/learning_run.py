@@ -23,7 +23,7 @@ from ilc_gym import digital_kernel, kernel
 from ilc_gym.digital import DigitalSimulator
 from ilc_gym.simulator import ILCSimulator
 
-__all__ = ["LearningRun"]
+__all__ = ["LearningRun", "RunGroup"]
 
 
 def _rows(v: np.ndarray, nb: int) -> np.ndarray:
@@ -127,3 +127,76 @@ class LearningRun:
                 g, sim.current_operator, sim.divergence_bound, self.ext[0], self.noise[0],
                 self.q[0], self.u_next[0], self.w_next[0], self.stats[0],
             )  # fmt: skip
+
+
+class RunGroup:
+    """B learning runs, each on its own simulator: the interface of :class:`LearningRun`
+    for runs that cannot share one kernel call (robots of :mod:`ilc_gym.family` differ in
+    trajectory and, digital task, sample count, delay and encoder).
+
+    Each run is a one-run :class:`LearningRun` whose per-run inputs and outputs are row
+    views of this group's arrays ``pt``, ``pe`` (B, 12), ``x0`` (B, 4), ``ext`` (B, 8),
+    ``offset`` (B, 2), ``stats`` (B, N_STATS) and ``status`` (B,), so writing a row
+    reaches the run. ``noise``, ``q`` are lists (the runs' sample counts differ).
+    :meth:`trial` steps the runs one serial kernel call each, the code path of the
+    single env, so a group gives its runs' numbers bit for bit.
+    """
+
+    _ROWS = ("pt", "pe", "x0", "ext", "offset", "stats", "status")
+
+    def __init__(self, sims: list[ILCSimulator], *, noise: bool = False) -> None:
+        if not sims:
+            raise ValueError("RunGroup needs at least one simulator")
+        nb = len(sims)
+        self.n_runs = nb
+        self.noise_on = bool(noise)
+        first = LearningRun(sims[0], 1, noise=self.noise_on)
+        self.digital = first.digital
+        for name in self._ROWS:
+            a = getattr(first, name)
+            setattr(self, name, np.zeros((nb, *a.shape[1:]), dtype=a.dtype))
+        self.runs: list[LearningRun] = [first] * nb
+        for i, sim in enumerate(sims):
+            self._bind(i, first if i == 0 else LearningRun(sim, 1, noise=self.noise_on))
+
+    def set_sim(self, i: int, sim: ILCSimulator) -> None:
+        """Run ``i`` becomes a fresh run (u_0 = 0) of ``sim``; its rows take ``sim``'s
+        plant, model, initial state and limits (write rows after this, not before)."""
+        run = self.runs[i]
+        if run.sim is sim:  # the same robot again: keep the buffers, reset the rows
+            run.reset(0)
+            self.pt[i], self.pe[i] = sim.pt, sim.pe
+            self.x0[i], self.ext[i] = sim.x0, sim.ext
+            self.offset[i] = 0.0
+            return
+        self._bind(i, LearningRun(sim, 1, noise=self.noise_on))
+
+    def _bind(self, i: int, run: LearningRun) -> None:
+        for name in self._ROWS:
+            getattr(self, name)[i] = getattr(run, name)[0]
+            setattr(run, name, getattr(self, name)[i : i + 1])
+        self.runs[i] = run
+
+    @property
+    def sims(self) -> list[ILCSimulator]:
+        return [r.sim for r in self.runs]
+
+    @property
+    def noise(self) -> list[np.ndarray]:
+        """Run i's measurement-noise buffer (n_i, 4) (or (0, 4)), as a list."""
+        return [r.noise[0] for r in self.runs]
+
+    @property
+    def q(self) -> list[np.ndarray]:
+        """Run i's true sampled state of the last trial (n_i, 4), as a list."""
+        return [r.q[0] for r in self.runs]
+
+    def reset(self, i: int | None = None) -> None:
+        """u_0 = 0 for run ``i`` (all runs if None); per-run inputs are kept."""
+        for r in self.runs if i is None else [self.runs[i]]:
+            r.reset(0)
+
+    def trial(self, gains: np.ndarray) -> None:
+        """Trial l of every run with ``gains`` (B, 4) float64, one kernel call per run."""
+        for i, r in enumerate(self.runs):
+            r.trial(gains[i : i + 1])

@@ -160,6 +160,8 @@ class TT3000ILCVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * nb
         self._model_scale = np.ones((nb, 9))
         self._mismatch_index = np.full(nb, -1, dtype=np.int64)
+        #: each sub-env's robot of the family (held-out: the same fixed one), or None
+        self._robots = [core.robot] * nb
         self._n_torque_total = np.zeros(nb, dtype=np.int64)
         self._n_joint_total = np.zeros(nb, dtype=np.int64)
         #: sub-envs that must be reset before the next step (all before the first reset;
@@ -228,13 +230,16 @@ class TT3000ILCVectorEnv(VectorEnv):
         core = self.core
         self._coords[i] = core.start_coords(self._rngs[i], options)
         run = self.run
+        if core.family_train:  # a new training robot: its own simulator
+            self._robots[i] = core.draw_robot(self._rngs[i])
+            run.set_sim(i, self._robots[i].sim)
         if core.mismatch:
             run.pe[i], self._model_scale[i], self._mismatch_index[i] = core.draw_model(
                 self._rngs[i], options
             )
         elif options and options.get("mismatch_index") is not None:
             raise ValueError('options["mismatch_index"] needs mismatch_split="heldout"')
-        core.draw_offset(self._rngs[i], run.offset[i])
+        core.draw_offset(self._rngs[i], run.offset[i], self._robots[i])
         run.reset(i)  # u_0 = 0
         self._trial[i] = 0
         self._e_prev[i] = None
@@ -247,15 +252,17 @@ class TT3000ILCVectorEnv(VectorEnv):
         core.observe_reset(self._obs[i : i + 1], self._coords[i])
 
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
-        """The reset info keys of the sub-envs in ``mask`` (empty unless mismatch is on)."""
-        if not self.core.mismatch:
-            return {}
-        values = {"model_scale": self._model_scale.copy()}
-        if self.core.heldout:
-            values["mismatch_index"] = self._mismatch_index.copy()
+        """The reset info keys of the sub-envs in ``mask`` (empty unless mismatch or the
+        robot family is on)."""
+        values: dict[str, np.ndarray] = {}
+        if self.core.mismatch:
+            values["model_scale"] = self._model_scale.copy()
+            if self.core.heldout:
+                values["mismatch_index"] = self._mismatch_index.copy()
+        values.update(self._robot_values())
         info: dict[str, Any] = {}
         for key, v in values.items():
-            v[~mask] = 0
+            v[~mask] = _fill(v)
             info[key] = v
             info[f"_{key}"] = mask.copy()
         return info
@@ -289,7 +296,9 @@ class TT3000ILCVectorEnv(VectorEnv):
         if core.per_trial:  # each sub-env's disturbances from its own generator
             for i in range(nb):
                 if resetting is None or not resetting[i]:  # a reset draws no disturbance
-                    core.draw_trial(self._rngs[i], run.x0[i], run.ext[i], run.noise[i])
+                    core.draw_trial(
+                        self._rngs[i], run.x0[i], run.ext[i], run.noise[i], self._robots[i]
+                    )
         run.trial(self._gains)  # eqs. (10)/(3) and (2) for every run at once
         stats = run.stats
 
@@ -382,6 +391,7 @@ class TT3000ILCVectorEnv(VectorEnv):
             values["model_scale"] = self._model_scale.copy()
             if core.heldout:
                 values["mismatch_index"] = self._mismatch_index.copy()
+        values.update(self._robot_values())
         if core.limits:
             n_torque = st[:, 5].astype(np.int64)
             n_joint = st[:, 6].astype(np.int64)
@@ -398,6 +408,19 @@ class TT3000ILCVectorEnv(VectorEnv):
             values["x0"] = self.run.x0.copy()
         if core.load_noisy:
             values["load_torque"] = self.run.ext[:, 6:8].copy()
+        return values
+
+    def _robot_values(self) -> dict[str, np.ndarray]:
+        """``robot`` (object (N,): each sub-env's :class:`~ilc_gym.family.RobotDraw`) and,
+        held-out, ``heldout_index`` (N,), as ``SyncVectorEnv`` stacks the single env's info."""
+        if self.core.robot_family is None:
+            return {}
+        robots = np.empty(self.num_envs, dtype=object)
+        for i, r in enumerate(self._robots):
+            robots[i] = None if r is None else r.draw
+        values = {"robot": robots}
+        if self.core.heldout_index is not None:
+            values["heldout_index"] = np.full(self.num_envs, self.core.heldout_index, np.int64)
         return values
 
     def _infos(
@@ -440,7 +463,12 @@ class TT3000ILCVectorEnv(VectorEnv):
         if self.render_mode is None:
             return None
         return tuple(
-            render_frame(self.core, self._e_hist[i], self.run.q[i] if self._has_q[i] else None)
+            render_frame(
+                self.core,
+                self._e_hist[i],
+                self.run.q[i] if self._has_q[i] else None,
+                None if self._robots[i] is None else self._robots[i].sim,
+            )
             for i in range(self.num_envs)
         )
 
