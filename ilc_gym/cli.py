@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("agents.compare", "compare every tuning policy on equal trial budgets"),
     "sensitivity": ("agents.sensitivity", "return around given gains: each gain x 1/4 .. 4"),
     "ladder": ("agents.ladder", "every tuner at several budgets; trials-to-target (resumable)"),
+    "headroom": ("agents.headroom", "robot family: per-draw oracles vs robust gains vs tuners"),
     "rl-search": ("agents.rl_search", "Optuna search of PPO/SAC/TD3 hyperparameters (rl-zoo3 way)"),
     "study": ("agents.study", "the tuner study in named resumable parts, and its results page"),
 }

@@ -1,0 +1,401 @@
+"""``ilc-gym headroom``: where can learning to tune pay on a family of robots?
+
+On the robot family of :mod:`ilc_gym.family` (env option ``robot_family``, digital task
+by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1``:
+
+1. **robust** constant gains: CMA-ES (the ``cmaes`` package, Optuna's CMA-ES backend,
+   run ask/tell so a generation is one batched env call) on the mean return over a
+   fixed set of ``n_train`` *training* robots (``robot_family="train"`` reset with
+   seeds ``TRAIN_SEED + j``), warm-started at the nominal task's best gains
+   :data:`NOMINAL_BEST` (the ridge Kp ~ Lp, README sensitivity table);
+2. **oracle** gains per held-out draw: CMA-ES on that draw alone
+   (``robot_family="heldout", heldout_index=i``), warm-started at the robust gains,
+   with the robust and nominal gains among its candidates, on ``oracle_seeds`` search
+   episodes per candidate (seeds ``ORACLE_SEED + j``);
+3. the **saturation rule**: play the robust gains; if their trial 0 saturates
+   (``info["n_torque_violations"] > 0``), switch to softer gains from trial 1 on. The
+   soft gains are the best of :data:`SOFT_FACTORS` x robust by mean return on the
+   training robots (seeds ``RULE_SEED + j``) whose trial 0 saturates;
+4. **tuners from scratch** on each held-out draw with ``tuner_budget`` trials
+   (:func:`agents.cli.run_tuner`, env kwargs selecting the draw), and **meta-trained
+   PPO**: :class:`agents.rl.RLTuner` trained on ``robot_family="train"`` for
+   ``ppo_timesteps`` steps, then deployed on every held-out draw with no further tuning
+   (its deterministic policy chooses each trial's gains from the observations).
+
+Every method is then scored on the same ``eval_seeds`` episodes per draw (seeds
+``EVAL_SEED + j``: common encoder offsets and noise, disjoint from every search seed),
+so the oracle's search luck does not count. Headroom = oracle - robust per draw; a
+method's gain = method - robust; its share = mean gain / mean headroom. Everything
+reaches the task through the env (:func:`agents.budget.replay` / ``play``).
+
+Outputs in ``--out``: ``headroom.md`` (tables), ``headroom.json`` (every number),
+``oracle_gains.json`` (the per-draw oracles), ``headroom.png`` (headroom per draw
+against the draw's peak torque ratio, and the performance profile), ``command.txt``;
+finished pieces under ``jobs/`` (atomic JSON, :class:`agents.jobstore.JobStore`), so
+rerunning the same command resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import EnvConfig
+from agents.budget import make_vec, play, replay, task_constants
+from agents.jobs import check_out_dir, prepare_out
+from agents.jobstore import JobStore
+
+__all__ = [
+    "DIGITAL_ID",
+    "NOMINAL_BEST",
+    "SOFT_FACTORS",
+    "HeadroomConfig",
+    "main",
+    "run_study",
+]
+
+DIGITAL_ID = "TT3000DigitalILC-v0"
+#: [Kp 1/s^2, Kv 1/s, Lp 1/s^2, Lv 1/s] the nominal digital task's best constant gains
+NOMINAL_BEST = (3700.0, 107.0, 4000.0, 43.0)
+#: softer candidates of the saturation rule: factors on (Kp, Kv, Lp, Lv) of the robust gains
+SOFT_FACTORS = (
+    (0.5, 0.5, 0.5, 0.5), (0.25, 0.25, 0.25, 0.25), (0.125, 0.125, 0.125, 0.125),
+    (1.0, 1.0, 0.5, 0.5), (1.0, 1.0, 0.25, 0.25), (0.5, 0.5, 1.0, 1.0),
+)  # fmt: skip
+TRAIN_SEED, RULE_SEED, ORACLE_SEED, EVAL_SEED = 7_000, 8_000, 5_000, 9_000
+TUNERS = ("heuristic", "grid", "optuna-cmaes", "optuna-tpe")
+
+
+@dataclass
+class HeadroomConfig:
+    """Sizes of the study (the defaults run in about 15 minutes on a loaded 2-core box)."""
+
+    env_id: str = DIGITAL_ID
+    """the task (``robot_family`` is set by the study)"""
+    n_heldout: int = 16
+    """held-out draws 0 .. n_heldout - 1 of the fixed set (ilc_gym.family)"""
+    n_train: int = 8
+    """training robots of the robust gains' objective"""
+    n_rule_pool: int = 24
+    """training robots probed (trial 0) to choose the saturation rule's soft gains"""
+    eval_seeds: int = 3
+    """evaluation episodes per method and draw (common seeds)"""
+    popsize: int = 6
+    """CMA-ES population (robust and oracle searches)"""
+    robust_generations: int = 8
+    """CMA-ES generations of the robust search"""
+    oracle_generations: int = 6
+    """CMA-ES generations of each oracle search"""
+    oracle_seeds: int = 1
+    """search episodes per oracle candidate"""
+    sigma0: float = 0.15
+    """CMA-ES initial step in action coordinates (0.15 = 0.45 decade of gain)"""
+    tuners: tuple[str, ...] = TUNERS
+    """tuners run from scratch on every held-out draw"""
+    tuner_budget: int = 600
+    """ILC trials per tuner run"""
+    tuner_seed: int = 0
+    """seed of the tuner runs and of PPO"""
+    ppo_timesteps: int = 16_384
+    """PPO training steps (ILC trials) on training robots; 0: no PPO"""
+    horizon: int = field(default=40, init=False)
+    """trials per episode (the env's default budget)"""
+
+    def env_kwargs(self, split: str, index: int | None = None, **extra: Any) -> dict[str, Any]:
+        kw: dict[str, Any] = {"env_id": self.env_id, "robot_family": split, **extra}
+        if index is not None:
+            kw["heldout_index"] = int(index)
+        return kw
+
+
+# -- episodes through the env -------------------------------------------------------------
+def _episodes(kw: dict[str, Any], gains: np.ndarray, seeds: list[int]) -> Any:
+    """Constant gains (B, 4) or schedules (B, horizon, 4), one episode per seed."""
+    cfg = EnvConfig.from_env_kwargs(kw)
+    space, _, bound = task_constants(cfg)
+    venv = make_vec(cfg, len(seeds))
+    try:
+        return replay(venv, space, np.asarray(gains, np.float64), seeds, cfg.horizon, bound)
+    finally:
+        venv.close()
+
+
+def _trial0_saturates(kw: dict[str, Any], gains: np.ndarray, seeds: list[int]) -> np.ndarray:
+    """(B,) bool: trial 0 of ``gains`` saturates the torque (eq. 1) on episode ``seeds``."""
+    cfg = EnvConfig.from_env_kwargs({**kw, "budget": 1})
+    space = task_constants(cfg)[0]
+    venv = make_vec(cfg, len(seeds))
+    try:
+        venv.reset(seed=list(seeds))
+        action = np.tile(space.to_action(np.asarray(gains, np.float64)), (len(seeds), 1))
+        info = venv.step(action.astype(np.float32))[4]
+        counts = info["final_info"]["n_torque_violations"] if "final_info" in info else None
+        if counts is None:
+            counts = info["n_torque_violations"]
+        return np.asarray(counts) > 0
+    finally:
+        venv.close()
+
+
+def _space(cfg: HeadroomConfig) -> Any:
+    return task_constants(EnvConfig.from_env_kwargs(cfg.env_kwargs("heldout", 0)))[0]
+
+
+def cma_search(
+    score: Any, x0: np.ndarray, cfg: HeadroomConfig, generations: int, seed: int,
+    extra: list[np.ndarray],
+) -> dict[str, Any]:  # fmt: skip
+    """Maximize ``score(gains (B, 4)) -> (B,)`` by CMA-ES in action coordinates.
+
+    ``extra`` gains are scored first (warm starts); returns the best gains, its score
+    and the history (gains, score) of every candidate."""
+    from cmaes import CMA
+
+    space = _space(cfg)
+    hist_g = [np.asarray(g, np.float64) for g in extra]
+    hist_s = list(score(np.stack(hist_g))) if hist_g else []
+    bounds = np.array([[-1.0, 1.0]] * 4)
+    opt = CMA(mean=np.asarray(x0, np.float64), sigma=cfg.sigma0, bounds=bounds, seed=seed,
+              population_size=cfg.popsize)  # fmt: skip
+    for _ in range(generations):
+        xs = [opt.ask() for _ in range(opt.population_size)]
+        g = np.stack([space.to_gains(x) for x in xs])
+        s = np.asarray(score(g), np.float64)
+        opt.tell([(x, -float(v)) for x, v in zip(xs, s, strict=True)])
+        hist_g += list(g)
+        hist_s += list(s)
+    best = int(np.argmax(hist_s))
+    history = [{"gains": g.tolist(), "score": float(v)}
+               for g, v in zip(hist_g, hist_s, strict=True)]  # fmt: skip
+    return {"gains": hist_g[best].tolist(), "search_score": float(hist_s[best]),
+            "n_candidates": len(hist_s), "history": history}  # fmt: skip
+
+
+# -- the pieces ---------------------------------------------------------------------------
+def robust_piece(cfg: HeadroomConfig) -> dict[str, Any]:
+    """The single robust constant gains: best mean return over the training robots."""
+    seeds = [TRAIN_SEED + j for j in range(cfg.n_train)]
+    kw = cfg.env_kwargs("train")
+
+    def score(g: np.ndarray) -> np.ndarray:
+        ep = _episodes(kw, np.repeat(g, len(seeds), axis=0), seeds * len(g))
+        return ep.returns.reshape(len(g), len(seeds)).mean(axis=1)
+
+    space = _space(cfg)
+    res = cma_search(score, space.to_action(NOMINAL_BEST).astype(np.float64), cfg,
+                     cfg.robust_generations, 1, [np.array(NOMINAL_BEST)])  # fmt: skip
+    return {**res, "train_seeds": seeds}
+
+
+def rule_piece(cfg: HeadroomConfig, robust: np.ndarray) -> dict[str, Any]:
+    """The saturation rule's soft gains, chosen on training robots only."""
+    seeds = [RULE_SEED + j for j in range(cfg.n_rule_pool)]
+    kw = cfg.env_kwargs("train")
+    sat = _trial0_saturates(kw, robust, seeds)
+    sat_seeds = [s for s, f in zip(seeds, sat, strict=True) if f]
+    cands = [robust * np.array(f) for f in SOFT_FACTORS]
+    scores: list[float] = []
+    if sat_seeds:
+        for c in [robust, *cands]:
+            sched = np.tile(c, (cfg.horizon, 1))
+            sched[0] = robust  # trial 0 is the probe with the robust gains
+            ep = _episodes(kw, np.repeat(sched[None], len(sat_seeds), axis=0), sat_seeds)
+            scores.append(float(ep.returns.mean()))
+        k = int(np.argmax(scores[1:]))
+        soft = cands[k] if scores[1 + k] > scores[0] else robust
+    else:
+        soft = robust
+    return {"soft_gains": soft.tolist(), "pool_seeds": seeds, "saturating_seeds": sat_seeds,
+            "candidate_factors": [list(f) for f in SOFT_FACTORS],
+            "scores_robust_then_candidates": scores}  # fmt: skip
+
+
+def oracle_piece(
+    cfg: HeadroomConfig, i: int, robust: np.ndarray, soft: np.ndarray
+) -> dict[str, Any]:
+    """Held-out draw ``i``'s own best constant gains (its search seeds only): CMA-ES
+    from the best of the robust, nominal and soft gains, which are candidates too."""
+    seeds = [ORACLE_SEED + j for j in range(cfg.oracle_seeds)]
+    kw = cfg.env_kwargs("heldout", i)
+
+    def score(g: np.ndarray) -> np.ndarray:
+        ep = _episodes(kw, np.repeat(g, len(seeds), axis=0), seeds * len(g))
+        return ep.returns.reshape(len(g), len(seeds)).mean(axis=1)
+
+    space = _space(cfg)
+    starts = [robust, np.array(NOMINAL_BEST), soft]
+    first = score(np.stack(starts))
+    x0 = space.to_action(starts[int(np.argmax(first))]).astype(np.float64)
+    res = cma_search(score, x0, cfg, cfg.oracle_generations, 100 + i, [])
+    hist = [{"gains": g.tolist(), "score": float(v)} for g, v in zip(starts, first, strict=True)]
+    res["history"] = hist + res["history"]
+    res["n_candidates"] = len(res["history"])
+    if float(first.max()) >= res["search_score"]:  # a start beat every CMA-ES candidate
+        k = int(np.argmax(first))
+        res["gains"], res["search_score"] = starts[k].tolist(), float(first[k])
+    return {**res, "heldout_index": i, "search_seeds": seeds}
+
+
+def tuner_piece(cfg: HeadroomConfig, method: str, i: int) -> dict[str, Any]:
+    """``method`` tuning held-out draw ``i`` from scratch within ``tuner_budget``."""
+    from agents.cli import run_tuner
+
+    res = run_tuner(method, cfg.tuner_budget, cfg.tuner_seed, cfg.env_kwargs("heldout", i))
+    g = np.asarray(res.gains)
+    return {"gains": (g[-1] if g.ndim == 2 else g).tolist(), "trials_spent": res.trials_spent,
+            "wall_time": res.wall_time}  # fmt: skip
+
+
+def ppo_piece(cfg: HeadroomConfig, out: Path) -> dict[str, Any]:
+    """PPO meta-trained on training robots (``robot_family="train"``); model saved."""
+    from agents.rl import RLTuner
+
+    tuner = RLTuner("ppo", out_dir=out / "ppo")
+    res = tuner.tune(cfg.ppo_timesteps + cfg.horizon, cfg.tuner_seed, cfg.env_kwargs("train"))
+    return {"model_path": str(out / "ppo" / "model.zip"), "train_steps": res.extra["train_steps"],
+            "wall_time": res.wall_time}  # fmt: skip
+
+
+def eval_piece(
+    cfg: HeadroomConfig, i: int, gains: dict[str, np.ndarray], soft: np.ndarray,
+    policy: Any | None,
+) -> dict[str, Any]:  # fmt: skip
+    """Every method's returns on draw ``i``'s evaluation episodes (common seeds)."""
+    from ilc_gym import family
+
+    seeds = [EVAL_SEED + j for j in range(cfg.eval_seeds)]
+    kw = cfg.env_kwargs("heldout", i)
+    names = list(gains)
+    g = np.stack([gains[m] for m in names])
+    ep = _episodes(kw, np.repeat(g, len(seeds), axis=0), seeds * len(names))
+    ret = {m: ep.returns[k * len(seeds) : (k + 1) * len(seeds)].tolist()
+           for k, m in enumerate(names)}  # fmt: skip
+    robust = gains["robust"]
+    sat0 = _trial0_saturates(kw, robust, seeds)
+    rule = list(ret["robust"])
+    if sat0.any():
+        sched = np.tile(soft, (cfg.horizon, 1))
+        sched[0] = robust
+        ep_s = _episodes(kw, np.repeat(sched[None], len(seeds), axis=0), seeds)
+        rule = [float(r2) if s else r1 for r1, r2, s in zip(rule, ep_s.returns, sat0, strict=True)]
+    ret["saturation-rule"] = rule
+    if policy is not None:
+        cfg_e = EnvConfig.from_env_kwargs(kw)
+        bound = task_constants(cfg_e)[2]
+        venv = make_vec(cfg_e, len(seeds))
+        try:
+            ep_p = play(venv, seeds, cfg.horizon,
+                        lambda _l, obs: np.asarray(policy.predict(obs, deterministic=True)[0],
+                                                   np.float32), bound)  # fmt: skip
+        finally:
+            venv.close()
+        ret["ppo-meta"] = ep_p.returns.tolist()
+    d = family.heldout_draw(i)
+    u_max = np.asarray(family.DEFAULT_FAMILY.torque_limits)
+    return {
+        "heldout_index": i, "returns": ret, "eval_seeds": seeds,
+        "trial0_saturates": sat0.tolist(),
+        "robust_saturates": bool(ep.saturated[: len(seeds)].any()),
+        "peak_torque_ratio": float(np.max(family.peak_torque(d) / u_max)), "draw": d.to_dict(),
+    }  # fmt: skip
+
+
+def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[dict[str, Any]]:
+    """Run (or resume) every piece under ``out/jobs``; return the per-draw evaluations."""
+    store = JobStore(out / "jobs")
+    t_start = time.perf_counter()
+    n_pieces = 2 + cfg.n_heldout * (2 + len(cfg.tuners)) + (cfg.ppo_timesteps > 0)
+    done = [0]
+
+    def piece(key: str, job: Any) -> Any:
+        t0 = time.perf_counter()
+
+        def timed() -> Any:
+            return {**job(), "piece_wall_time": time.perf_counter() - t0}
+
+        res, ran = store.run(key, timed)
+        done[0] += 1
+        if progress:
+            state = f"{time.perf_counter() - t0:.1f} s" if ran else "done before, skipped"
+            total = time.perf_counter() - t_start
+            print(f"[{done[0]}/{n_pieces}] {key} ({state}; total {total:.0f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+        return res
+
+    robust = np.array(piece("robust", lambda: robust_piece(cfg))["gains"])
+    soft = np.array(piece("rule", lambda: rule_piece(cfg, robust))["soft_gains"])
+    policy = None
+    if cfg.ppo_timesteps > 0:
+        from agents.rl import load_model
+
+        info = piece("ppo", lambda: ppo_piece(cfg, out))
+        policy = load_model(info["model_path"], "ppo")
+    evals = []
+    for i in range(cfg.n_heldout):
+        gains = {"robust": robust, "nominal-best": np.array(NOMINAL_BEST)}
+        gains["oracle"] = np.array(
+            piece(f"oracle__d{i}", lambda i=i: oracle_piece(cfg, i, robust, soft))["gains"]
+        )
+        for m in cfg.tuners:
+            r = piece(f"tune__{m}__d{i}", lambda m=m, i=i: tuner_piece(cfg, m, i))
+            gains[m] = np.array(r["gains"])
+        evals.append(piece(f"eval__d{i}", lambda i=i, g=gains: eval_piece(cfg, i, g, soft, policy)))
+    return evals
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ilc-gym headroom``."""
+    from agents.headroom_report import write_outputs
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = argparse.ArgumentParser(prog="ilc-gym headroom", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    d = HeadroomConfig()
+    p.add_argument("--env-id", default=d.env_id, choices=(DIGITAL_ID, "TT3000ILC-v0"))
+    for name in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds", "popsize",
+                 "robust_generations", "oracle_generations", "oracle_seeds", "tuner_budget",
+                 "tuner_seed", "ppo_timesteps"):  # fmt: skip
+        p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
+                       help=f"(default {getattr(d, name)})")  # fmt: skip
+    p.add_argument("--tuners", nargs="*", default=list(d.tuners), choices=[*TUNERS, "optuna-gp"])
+    p.add_argument("--out", type=Path, default=Path("runs/headroom"))
+    p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
+    args = p.parse_args(argv)
+    ints = {k: getattr(args, k) for k in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds",
+            "popsize", "robust_generations", "oracle_generations", "oracle_seeds",
+            "tuner_budget", "tuner_seed", "ppo_timesteps")}  # fmt: skip
+    from ilc_gym.family import DEFAULT_FAMILY
+
+    if not 1 <= args.n_heldout <= DEFAULT_FAMILY.n_heldout:
+        p.error(f"--n-heldout must lie in [1, {DEFAULT_FAMILY.n_heldout}]")
+    counts = ("n_train", "n_rule_pool", "eval_seeds", "oracle_seeds", "tuner_budget")
+    if min(ints[k] for k in counts) < 1:
+        p.error("--" + "/--".join(k.replace("_", "-") for k in counts) + " must be >= 1")
+    if min(ints["robust_generations"], ints["oracle_generations"]) < 0:
+        p.error("--robust-generations and --oracle-generations must be >= 0")
+    if args.popsize < 2 or min(ints["ppo_timesteps"], ints["tuner_seed"]) < 0:
+        p.error("--popsize must be >= 2; --ppo-timesteps and --tuner-seed >= 0")
+    if args.tuners and args.tuner_budget < 40:
+        p.error("--tuner-budget must be >= 40 (one episode)")
+    cfg = HeadroomConfig(env_id=args.env_id, tuners=tuple(args.tuners), **ints)
+    out = check_out_dir(args.out)
+    prepare_out(out, {"command": "headroom", **asdict(cfg)}, overwrite=args.overwrite)
+    (out / "command.txt").write_text("ilc-gym headroom " + shlex.join(argv) + "\n")
+    t0 = time.perf_counter()
+    evals = run_study(cfg, out)
+    wall = time.perf_counter() - t0
+    print(write_outputs(evals, cfg, out, wall))
+    print(f"wrote {out}/ (headroom.md, headroom.json, oracle_gains.json, headroom.png, jobs/) "
+          f"in {wall:.1f} s")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

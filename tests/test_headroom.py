@@ -1,0 +1,88 @@
+"""``ilc-gym headroom`` (agents.headroom): tiny-size end to end, resume, and the
+done-when test of issue 12 point 4: the held-out draws are fixed and never seen in
+training."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import headroom
+from agents.headroom import HeadroomConfig, main
+from agents.headroom_report import share_ci
+from ilc_gym import family
+from ilc_gym.env_core import EnvCore
+
+TINY = ["--n-heldout", "2", "--n-train", "1", "--n-rule-pool", "2", "--eval-seeds", "1",
+        "--popsize", "2", "--robust-generations", "0", "--oracle-generations", "1",
+        "--tuner-budget", "40", "--tuners", "grid", "--ppo-timesteps", "0"]  # fmt: skip
+
+
+def test_tiny_study_writes_every_output_and_resumes(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(headroom, "SOFT_FACTORS", ((0.25, 0.25, 0.25, 0.25),))
+    out = tmp_path / "hr"
+    assert main([*TINY, "--out", str(out)]) == 0
+    for name in ("headroom.md", "headroom.json", "oracle_gains.json", "headroom.png",
+                 "command.txt"):  # fmt: skip
+        assert (out / name).is_file(), name
+    assert (out / "command.txt").read_text().startswith("ilc-gym headroom --n-heldout 2")
+    res = json.loads((out / "headroom.json").read_text())
+    methods = res["summary"]["methods"]
+    assert {"robust", "oracle", "nominal-best", "grid", "saturation-rule"} <= set(methods)
+    oracles = json.loads((out / "oracle_gains.json").read_text())
+    assert [o["heldout_index"] for o in oracles] == [0, 1]
+    for o in oracles:  # the oracle is the best candidate of its own search
+        job = json.loads((out / "jobs" / f"oracle__d{o['heldout_index']}.json").read_text())
+        assert o["search_score"] == max(h["score"] for h in job["history"])
+        assert job["n_candidates"] == 3 + 2  # robust, nominal, soft + 1 generation of 2
+    for d in res["summary"]["per_draw"]:
+        assert d["headroom"] == pytest.approx(d["oracle"] - d["robust"])
+    md = (out / "headroom.md").read_text()
+    assert "Headroom = oracle - robust" in md and "| grid |" in md
+    capsys.readouterr()
+    assert main([*TINY, "--out", str(out)]) == 0  # resume: every piece done before
+    err = capsys.readouterr().err
+    assert err.count("done before, skipped") == 2 + 2 * 3
+    assert json.loads((out / "headroom.json").read_text())["summary"] == res["summary"]
+
+
+def test_the_heldout_draws_are_fixed_and_never_seen_in_training(monkeypatch, tmp_path):
+    # every robot built while the study trains (robust gains, the rule's soft gains and
+    # the meta-trained PPO) is recorded: none is a held-out draw
+    held = {d.values() for d in family.heldout_draws()}
+    seen: list[family.RobotDraw] = []
+    original = EnvCore.robot_task
+
+    def spy(self, draw):
+        seen.append(draw)
+        return original(self, draw)
+
+    monkeypatch.setattr(EnvCore, "robot_task", spy)
+    monkeypatch.setattr(headroom, "SOFT_FACTORS", ((0.5, 0.5, 0.5, 0.5),))
+    cfg = HeadroomConfig(n_train=2, n_rule_pool=3, popsize=2, robust_generations=1,
+                         ppo_timesteps=64)  # fmt: skip
+    robust = np.array(headroom.robust_piece(cfg)["gains"])
+    headroom.rule_piece(cfg, robust)
+    headroom.ppo_piece(cfg, tmp_path)
+    assert len(seen) > 16
+    assert not any(d.heldout or d.values() in held for d in seen)
+    # and the held-out draws the study evaluates on are the fixed set, every time
+    for i in (0, 7):
+        env = gym.make("TT3000DigitalILC-v0", robot_family="heldout", heldout_index=i)
+        assert env.reset(seed=i)[1]["robot"] == family.heldout_draws()[i]
+
+
+def test_share_is_mean_gain_over_mean_headroom():
+    head = np.array([1.0, 2.0, 3.0, 10.0])
+    point, lo, hi = share_ci(0.5 * head, head)
+    assert point == pytest.approx(0.5) and lo == pytest.approx(0.5) and hi == pytest.approx(0.5)
+    point, lo, hi = share_ci(np.array([0.0, 0.0, 0.0, 10.0]), head)
+    assert point == pytest.approx(10 / 16) and lo < point < hi
+
+
+def test_bad_sizes_are_refused(tmp_path):
+    with pytest.raises(SystemExit):
+        main(["--n-heldout", "0", "--out", str(tmp_path / "x")])
+    with pytest.raises(SystemExit):
+        main(["--eval-seeds", "0", "--out", str(tmp_path / "x")])
