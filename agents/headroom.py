@@ -12,10 +12,11 @@ by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1
    (``robot_family="heldout", heldout_index=i``), warm-started at the robust gains,
    with the robust and nominal gains among its candidates, on ``oracle_seeds`` search
    episodes per candidate (seeds ``ORACLE_SEED + j``);
-3. the **saturation rule**: play the robust gains; if their trial 0 saturates
-   (``info["n_torque_violations"] > 0``), switch to softer gains from trial 1 on. The
-   soft gains are the best of :data:`SOFT_FACTORS` x robust by mean return on the
-   training robots (seeds ``RULE_SEED + j``) whose trial 0 saturates;
+3. the **saturation rules**: play the robust gains; if their trial 0 saturates
+   (``info["n_torque_violations"] > 0``: "saturation-rule", the prototype's one-liner;
+   or at more than a share theta of its samples: "saturation-rule-fit"), switch to
+   softer gains from trial 1 on. Soft gains (one of :data:`SOFT_FACTORS` x robust) and
+   theta are fitted on ``n_rule_pool`` training robots (seeds ``RULE_SEED + j``) only;
 4. **tuners from scratch** on each held-out draw with ``tuner_budget`` trials
    (:func:`agents.cli.run_tuner`, env kwargs selecting the draw), and **meta-trained
    PPO**: :class:`agents.rl.RLTuner` trained on ``robot_family="train"`` for
@@ -127,25 +128,66 @@ def _episodes(kw: dict[str, Any], gains: np.ndarray, seeds: list[int]) -> Any:
         venv.close()
 
 
-def _trial0_saturates(kw: dict[str, Any], gains: np.ndarray, seeds: list[int]) -> np.ndarray:
-    """(B,) bool: trial 0 of ``gains`` saturates the torque (eq. 1) on episode ``seeds``."""
+def _mean_return(kw: dict[str, Any], seeds: list[int]) -> Any:
+    """``score(gains (B, 4)) -> (B,)``: each gains' mean return over episodes ``seeds``
+    (one batched env call; the same seeds for every candidate)."""
+
+    def score(g: np.ndarray) -> np.ndarray:
+        ep = _episodes(kw, np.repeat(g, len(seeds), axis=0), seeds * len(g))
+        return ep.returns.reshape(len(g), len(seeds)).mean(axis=1)
+
+    return score
+
+
+def _runs_sims(venv: Any) -> list[Any]:
+    """The simulators of a vector env's sub-envs (after reset): batched or sync."""
+    envs = getattr(venv, "envs", None)
+    if envs is not None:  # Gymnasium's SyncVectorEnv over single envs
+        return [e.unwrapped.run.sims[0] if hasattr(e.unwrapped.run, "sims")
+                else e.unwrapped.run.sim for e in envs]  # fmt: skip
+    run = venv.unwrapped.run
+    return run.sims if hasattr(run, "sims") else [run.sim] * run.n_runs
+
+
+def trial0_saturation(kw: dict[str, Any], gains: np.ndarray, seeds: list[int]) -> np.ndarray:
+    """(B,) share of trial 0's samples at which ``gains`` ask for more than U_max
+    (eq. 1; ``info["n_torque_violations"]`` / samples), on episode ``seeds``."""
     cfg = EnvConfig.from_env_kwargs({**kw, "budget": 1})
     space = task_constants(cfg)[0]
     venv = make_vec(cfg, len(seeds))
     try:
         venv.reset(seed=list(seeds))
+        n = np.array([sim.n_samples for sim in _runs_sims(venv)], dtype=np.float64)
         action = np.tile(space.to_action(np.asarray(gains, np.float64)), (len(seeds), 1))
         info = venv.step(action.astype(np.float32))[4]
         counts = info["final_info"]["n_torque_violations"] if "final_info" in info else None
         if counts is None:
             counts = info["n_torque_violations"]
-        return np.asarray(counts) > 0
+        return np.asarray(counts, dtype=np.float64) / n
     finally:
         venv.close()
 
 
+def rule_returns(
+    kw: dict[str, Any], robust: np.ndarray, soft: np.ndarray, frac: np.ndarray,
+    theta: float, robust_returns: np.ndarray, seeds: list[int], horizon: int,
+) -> np.ndarray:  # fmt: skip
+    """Returns of the rule "robust gains; if trial 0 saturates at more than ``theta`` of
+    its samples, ``soft`` gains from trial 1 on" on episode ``seeds``."""
+    switch = frac > theta
+    out = np.asarray(robust_returns, np.float64).copy()
+    if switch.any() and not np.array_equal(soft, robust):
+        sched = np.tile(soft, (horizon, 1))
+        sched[0] = robust  # trial 0 is the probe, with the robust gains
+        idx = np.flatnonzero(switch)
+        ep = _episodes(kw, np.repeat(sched[None], len(idx), axis=0), [seeds[k] for k in idx])
+        out[idx] = ep.returns
+    return out
+
+
 def _space(cfg: HeadroomConfig) -> Any:
-    return task_constants(EnvConfig.from_env_kwargs(cfg.env_kwargs("heldout", 0)))[0]
+    """The task's gain space (the nominal env's: no robot is built for it)."""
+    return task_constants(EnvConfig.from_env_kwargs({"env_id": cfg.env_id}))[0]
 
 
 def cma_search(
@@ -182,11 +224,7 @@ def cma_search(
 def robust_piece(cfg: HeadroomConfig) -> dict[str, Any]:
     """The single robust constant gains: best mean return over the training robots."""
     seeds = [TRAIN_SEED + j for j in range(cfg.n_train)]
-    kw = cfg.env_kwargs("train")
-
-    def score(g: np.ndarray) -> np.ndarray:
-        ep = _episodes(kw, np.repeat(g, len(seeds), axis=0), seeds * len(g))
-        return ep.returns.reshape(len(g), len(seeds)).mean(axis=1)
+    score = _mean_return(cfg.env_kwargs("train"), seeds)
 
     space = _space(cfg)
     res = cma_search(score, space.to_action(NOMINAL_BEST).astype(np.float64), cfg,
@@ -195,42 +233,53 @@ def robust_piece(cfg: HeadroomConfig) -> dict[str, Any]:
 
 
 def rule_piece(cfg: HeadroomConfig, robust: np.ndarray) -> dict[str, Any]:
-    """The saturation rule's soft gains, chosen on training robots only."""
+    """The saturation rules, fitted on training robots only (``n_rule_pool`` robots).
+
+    Every candidate c of :data:`SOFT_FACTORS` x robust is played as [robust, c, c, ...]
+    on every pool robot. ``one_line``: switch whenever trial 0 saturates at all
+    (theta = 0), with the c of the best pool mean. ``fitted``: the threshold theta on
+    trial 0's saturated share of samples and c of the best pool mean (theta = inf, never
+    switch, is among the choices, so on the pool it is never worse than robust).
+    """
     seeds = [RULE_SEED + j for j in range(cfg.n_rule_pool)]
     kw = cfg.env_kwargs("train")
-    sat = _trial0_saturates(kw, robust, seeds)
-    sat_seeds = [s for s, f in zip(seeds, sat, strict=True) if f]
-    cands = [robust * np.array(f) for f in SOFT_FACTORS]
-    scores: list[float] = []
-    if sat_seeds:
-        for c in [robust, *cands]:
-            sched = np.tile(c, (cfg.horizon, 1))
-            sched[0] = robust  # trial 0 is the probe with the robust gains
-            ep = _episodes(kw, np.repeat(sched[None], len(sat_seeds), axis=0), sat_seeds)
-            scores.append(float(ep.returns.mean()))
-        k = int(np.argmax(scores[1:]))
-        soft = cands[k] if scores[1 + k] > scores[0] else robust
-    else:
-        soft = robust
-    return {"soft_gains": soft.tolist(), "pool_seeds": seeds, "saturating_seeds": sat_seeds,
-            "candidate_factors": [list(f) for f in SOFT_FACTORS],
-            "scores_robust_then_candidates": scores}  # fmt: skip
+    frac = trial0_saturation(kw, robust, seeds)
+    cands = [robust, *[robust * np.array(f) for f in SOFT_FACTORS]]
+    returns = np.zeros((len(cands), len(seeds)))
+    for k, c in enumerate(cands):
+        sched = np.tile(c, (cfg.horizon, 1))
+        sched[0] = robust
+        returns[k] = _episodes(kw, np.repeat(sched[None], len(seeds), axis=0), seeds).returns
+
+    def value(theta: float, k: int) -> float:
+        return float(np.where(frac > theta, returns[k], returns[0]).mean())
+
+    k1 = max(range(len(cands)), key=lambda k: value(0.0, k))
+    thetas = [0.0, *sorted(set(frac.tolist())), float("inf")]
+    theta, k2 = max(((t, k) for t in thetas for k in range(len(cands))),
+                    key=lambda tk: value(*tk))  # fmt: skip
+    return {
+        "one_line": {"theta": 0.0, "soft_gains": cands[k1].tolist(), "pool_mean": value(0.0, k1)},
+        "fitted": {"theta": theta if np.isfinite(theta) else None,
+                   "soft_gains": cands[k2].tolist(), "pool_mean": value(theta, k2)},
+        "robust_pool_mean": float(returns[0].mean()), "pool_seeds": seeds,
+        "trial0_saturated_share": frac.tolist(),
+        "candidate_factors": [list(f) for f in SOFT_FACTORS],
+        "pool_returns_robust_then_candidates": returns.tolist(),
+    }  # fmt: skip
 
 
 def oracle_piece(
-    cfg: HeadroomConfig, i: int, robust: np.ndarray, soft: np.ndarray
+    cfg: HeadroomConfig, i: int, robust: np.ndarray, softs: list[np.ndarray]
 ) -> dict[str, Any]:
     """Held-out draw ``i``'s own best constant gains (its search seeds only): CMA-ES
-    from the best of the robust, nominal and soft gains, which are candidates too."""
+    from the best of the robust, nominal and the rules' soft gains (candidates too)."""
     seeds = [ORACLE_SEED + j for j in range(cfg.oracle_seeds)]
-    kw = cfg.env_kwargs("heldout", i)
-
-    def score(g: np.ndarray) -> np.ndarray:
-        ep = _episodes(kw, np.repeat(g, len(seeds), axis=0), seeds * len(g))
-        return ep.returns.reshape(len(g), len(seeds)).mean(axis=1)
+    score = _mean_return(cfg.env_kwargs("heldout", i), seeds)
 
     space = _space(cfg)
-    starts = [robust, np.array(NOMINAL_BEST), soft]
+    starts = [robust, np.array(NOMINAL_BEST)]
+    starts += [g for g in softs if not any(np.array_equal(g, h) for h in starts)]
     first = score(np.stack(starts))
     x0 = space.to_action(starts[int(np.argmax(first))]).astype(np.float64)
     res = cma_search(score, x0, cfg, cfg.oracle_generations, 100 + i, [])
@@ -259,12 +308,12 @@ def ppo_piece(cfg: HeadroomConfig, out: Path) -> dict[str, Any]:
 
     tuner = RLTuner("ppo", out_dir=out / "ppo")
     res = tuner.tune(cfg.ppo_timesteps + cfg.horizon, cfg.tuner_seed, cfg.env_kwargs("train"))
-    return {"model_path": str(out / "ppo" / "model.zip"), "train_steps": res.extra["train_steps"],
+    return {"model_path": "ppo/model.zip", "train_steps": res.extra["train_steps"],
             "wall_time": res.wall_time}  # fmt: skip
 
 
 def eval_piece(
-    cfg: HeadroomConfig, i: int, gains: dict[str, np.ndarray], soft: np.ndarray,
+    cfg: HeadroomConfig, i: int, gains: dict[str, np.ndarray], rules: dict[str, Any],
     policy: Any | None,
 ) -> dict[str, Any]:  # fmt: skip
     """Every method's returns on draw ``i``'s evaluation episodes (common seeds)."""
@@ -278,14 +327,12 @@ def eval_piece(
     ret = {m: ep.returns[k * len(seeds) : (k + 1) * len(seeds)].tolist()
            for k, m in enumerate(names)}  # fmt: skip
     robust = gains["robust"]
-    sat0 = _trial0_saturates(kw, robust, seeds)
-    rule = list(ret["robust"])
-    if sat0.any():
-        sched = np.tile(soft, (cfg.horizon, 1))
-        sched[0] = robust
-        ep_s = _episodes(kw, np.repeat(sched[None], len(seeds), axis=0), seeds)
-        rule = [float(r2) if s else r1 for r1, r2, s in zip(rule, ep_s.returns, sat0, strict=True)]
-    ret["saturation-rule"] = rule
+    frac = trial0_saturation(kw, robust, seeds)
+    for name, key in (("saturation-rule", "one_line"), ("saturation-rule-fit", "fitted")):
+        r = rules[key]
+        theta = float("inf") if r["theta"] is None else r["theta"]
+        ret[name] = rule_returns(kw, robust, np.array(r["soft_gains"]), frac, theta,
+                                 np.array(ret["robust"]), seeds, cfg.horizon).tolist()  # fmt: skip
     if policy is not None:
         cfg_e = EnvConfig.from_env_kwargs(kw)
         bound = task_constants(cfg_e)[2]
@@ -301,7 +348,7 @@ def eval_piece(
     u_max = np.asarray(family.DEFAULT_FAMILY.torque_limits)
     return {
         "heldout_index": i, "returns": ret, "eval_seeds": seeds,
-        "trial0_saturates": sat0.tolist(),
+        "trial0_saturates": (frac > 0).tolist(), "trial0_saturated_share": frac.tolist(),
         "robust_saturates": bool(ep.saturated[: len(seeds)].any()),
         "peak_torque_ratio": float(np.max(family.peak_torque(d) / u_max)), "draw": d.to_dict(),
     }  # fmt: skip
@@ -330,23 +377,31 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
         return res
 
     robust = np.array(piece("robust", lambda: robust_piece(cfg))["gains"])
-    soft = np.array(piece("rule", lambda: rule_piece(cfg, robust))["soft_gains"])
-    policy = None
+    rules = piece("rule", lambda: rule_piece(cfg, robust))
+    softs = [np.array(rules[k]["soft_gains"]) for k in ("one_line", "fitted")]
+    policies: dict[str, Any] = {}
     if cfg.ppo_timesteps > 0:
-        from agents.rl import load_model
+        ppo = piece("ppo", lambda: ppo_piece(cfg, out))
 
-        info = piece("ppo", lambda: ppo_piece(cfg, out))
-        policy = load_model(info["model_path"], "ppo")
+    def policy() -> Any | None:  # loaded only when an evaluation still needs it
+        if cfg.ppo_timesteps > 0 and "ppo" not in policies:
+            from agents.rl import load_model
+
+            policies["ppo"] = load_model(out / ppo["model_path"], "ppo")
+        return policies.get("ppo")
+
     evals = []
     for i in range(cfg.n_heldout):
         gains = {"robust": robust, "nominal-best": np.array(NOMINAL_BEST)}
         gains["oracle"] = np.array(
-            piece(f"oracle__d{i}", lambda i=i: oracle_piece(cfg, i, robust, soft))["gains"]
+            piece(f"oracle__d{i}", lambda i=i: oracle_piece(cfg, i, robust, softs))["gains"]
         )
         for m in cfg.tuners:
             r = piece(f"tune__{m}__d{i}", lambda m=m, i=i: tuner_piece(cfg, m, i))
             gains[m] = np.array(r["gains"])
-        evals.append(piece(f"eval__d{i}", lambda i=i, g=gains: eval_piece(cfg, i, g, soft, policy)))
+        evals.append(
+            piece(f"eval__d{i}", lambda i=i, g=gains: eval_piece(cfg, i, g, rules, policy()))
+        )
     return evals
 
 

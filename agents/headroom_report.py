@@ -24,6 +24,8 @@ from agents.stats import iqm, mean, performance_profile, stratified_bootstrap_ci
 __all__ = ["share_ci", "summarize", "write_outputs"]
 
 REPS = 2000
+#: the prototype's split: draws whose peak inverse-dynamics torque is near U_max
+PEAK_SPLIT = 0.76
 
 
 def share_ci(gain: np.ndarray, head: np.ndarray, reps: int = REPS, seed: int = 0) -> tuple:
@@ -50,7 +52,10 @@ def summarize(evals: list[dict[str, Any]]) -> dict[str, Any]:
     per_draw = {m: r.mean(axis=0) for m, r in ret.items()}
     head = per_draw["oracle"] - per_draw["robust"]
     sat = np.array([any(e["trial0_saturates"]) for e in evals])
-    groups = {"all": np.ones_like(sat), "trial-0 saturating": sat, "not saturating": ~sat}
+    peak = np.array([e["peak_torque_ratio"] for e in evals]) >= PEAK_SPLIT
+    groups = {"all": np.ones_like(sat), f"peak torque >= {PEAK_SPLIT} U_max": peak,
+              f"peak torque < {PEAK_SPLIT} U_max": ~peak, "trial-0 saturating": sat,
+              "trial-0 not saturating": ~sat}  # fmt: skip
     headroom = {}
     for g, mask in groups.items():
         if mask.sum() == 0:
@@ -76,6 +81,7 @@ def summarize(evals: list[dict[str, Any]]) -> dict[str, Any]:
         "per_draw": [
             {"heldout_index": e["heldout_index"], "peak_torque_ratio": e["peak_torque_ratio"],
              "trial0_saturates": e["trial0_saturates"],
+             "trial0_saturated_share": e["trial0_saturated_share"],
              **{m: float(per_draw[m][j]) for m in methods},
              "headroom": float(head[j])}
             for j, e in enumerate(evals)
@@ -87,7 +93,7 @@ def _f(t: tuple) -> str:
     return f"{t[0]:.2f} [{t[1]:.2f}, {t[2]:.2f}]"
 
 
-def _markdown(s: dict[str, Any], cfg: Any, wall: float, oracles: list[dict]) -> str:
+def _markdown(s: dict[str, Any], cfg: Any, wall: tuple[float, float], oracles: list[dict]) -> str:
     methods = s["methods"]
     n_e = cfg.eval_seeds
     lines = [
@@ -98,9 +104,11 @@ def _markdown(s: dict[str, Any], cfg: Any, wall: float, oracles: list[dict]) -> 
         f"tuner seed {cfg.tuner_seed} (1 seed per tuner and draw), tuner budget "
         f"{cfg.tuner_budget} ILC trials, episodes of {cfg.horizon} trials. Robust gains: CMA-ES "
         f"(popsize {cfg.popsize}, {cfg.robust_generations} generations) on {cfg.n_train} training "
-        f"robots; oracles: CMA-ES ({cfg.oracle_generations} generations, {cfg.oracle_seeds} search "
-        f"seed(s)) per draw, warm-started at the robust gains; PPO: {cfg.ppo_timesteps} training "
-        f"steps on training robots. Wall time of this run: {wall:.0f} s.", "",
+        f"robots; oracles: CMA-ES (popsize {cfg.popsize}, {cfg.oracle_generations} generations, "
+        f"{cfg.oracle_seeds} search seed(s)) per draw, started at the best of the robust, "
+        f"nominal and rule gains; PPO: {cfg.ppo_timesteps} training "
+        f"steps on training robots. Wall time: {wall[0]:.0f} s (the sum over the pieces in "
+        f"jobs/, each timed when it ran; this last sitting: {wall[1]:.0f} s).", "",
         "## Headroom = oracle - robust (return units; bootstrap over draws)", "",
         "| draws | n | IQM [95 % CI] | mean [95 % CI] | mean / abs(oracle return) |",
         "|---|---|---|---|---|",
@@ -108,7 +116,7 @@ def _markdown(s: dict[str, Any], cfg: Any, wall: float, oracles: list[dict]) -> 
     for g, h in s["headroom"].items():
         lines.append(f"| {g} | {h['n_draws']} | {_f(h['IQM'])} | {_f(h['mean'])} | "
                      f"{100 * h['relative_mean']:.1f} % |")  # fmt: skip
-    share_cols = [k for k in ("all", "trial-0 saturating", "not saturating")
+    share_cols = [k for k in ("all", f"peak torque >= {PEAK_SPLIT} U_max", "trial-0 saturating")
                   if k in s["headroom"]]  # fmt: skip
     lines += [
         "", "## Methods on the held-out draws", "",
@@ -123,14 +131,15 @@ def _markdown(s: dict[str, Any], cfg: Any, wall: float, oracles: list[dict]) -> 
         shares = " | ".join(_f(r[f"share_{k}"]) if f"share_{k}" in r else "-" for k in share_cols)
         lines.append(f"| {m} | {_f(r['return_IQM'])} | {_f(r['return_mean'])} | "
                      f"{_f(r['gain_IQM'])} | {_f(r['gain_mean'])} | {shares} |")  # fmt: skip
+    others = [m for m in methods if m not in ("robust", "oracle")]
     lines += ["", "## Per draw (mean return over the evaluation seeds)", "",
-              "| draw | peak torque / U_max | trial 0 saturates | robust | oracle | headroom | "
-              + " | ".join(m for m in methods if m not in ("robust", "oracle")) + " |",
+              "| draw | peak torque / U_max | trial-0 saturated share | robust | oracle | "
+              "headroom | " + " | ".join(others) + " |",
               "|---|---|---|---|---|---|" + "---|" * (len(methods) - 2)]  # fmt: skip
     for d in s["per_draw"]:
         rest = " | ".join(f"{d[m]:.2f}" for m in methods if m not in ("robust", "oracle"))
         lines.append(f"| {d['heldout_index']} | {d['peak_torque_ratio']:.2f} | "
-                     f"{sum(d['trial0_saturates'])}/{n_e} | {d['robust']:.2f} | "
+                     f"{np.mean(d['trial0_saturated_share']):.3f} | {d['robust']:.2f} | "
                      f"{d['oracle']:.2f} | "
                      f"{d['headroom']:.2f} | {rest} |")  # fmt: skip
     lines += ["", "## Oracle gains (Kp, Kv, Lp, Lv) per draw", "",
@@ -194,7 +203,7 @@ def write_outputs(evals: list[dict[str, Any]], cfg: Any, out: Path, wall: float)
         "robust": store.load("robust")["gains"], "rule": store.load("rule"),
         "summary": s, "evals": evals,
     })  # fmt: skip
-    md = _markdown(s, cfg, piece_wall, oracles)
+    md = _markdown(s, cfg, (piece_wall, wall), oracles)
     atomic_write_text(out / "headroom.md", md)
     _plot(s, evals, out)
     return md

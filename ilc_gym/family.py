@@ -3,9 +3,10 @@
 Pure physics and data (no Gymnasium): a :class:`RobotDraw` is one robot and task of
 the family, drawn per episode; :func:`plant_params`, :func:`model_params` and
 :func:`trajectory` turn it into the plant's :class:`~ilc_gym.params.ArmParams`, the
-controller's model Â and the desired trajectory. The envs (``robot_family=...``,
-to be wired by the env owner) call :func:`robot_draw` with their seeded RNG in
-``reset`` for training, or with an integer for held-out draw ``i``.
+controller's model Â and the desired trajectory. The envs (``robot_family="train"``
+or ``"heldout"`` with ``heldout_index=i``, :mod:`ilc_gym.env_core`) call
+:func:`train_draw` with their seeded RNG in ``reset`` for training, and
+:func:`heldout_draw` for held-out draw ``i``.
 
 What a draw varies (ranges in :class:`FamilyConfig`, defaults from the sampled-data
 prototype of the tuner-study issue; engineering judgement, not datasheet values):

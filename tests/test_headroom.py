@@ -19,6 +19,10 @@ TINY = ["--n-heldout", "2", "--n-train", "1", "--n-rule-pool", "2", "--eval-seed
         "--tuner-budget", "40", "--tuners", "grid", "--ppo-timesteps", "0"]  # fmt: skip
 
 
+#: cmaes divides by zero in its weights with a population of 2 (mu = 1); harmless here
+pytestmark = pytest.mark.filterwarnings("ignore:divide by zero:RuntimeWarning")
+
+
 def test_tiny_study_writes_every_output_and_resumes(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(headroom, "SOFT_FACTORS", ((0.25, 0.25, 0.25, 0.25),))
     out = tmp_path / "hr"
@@ -29,13 +33,17 @@ def test_tiny_study_writes_every_output_and_resumes(tmp_path, monkeypatch, capsy
     assert (out / "command.txt").read_text().startswith("ilc-gym headroom --n-heldout 2")
     res = json.loads((out / "headroom.json").read_text())
     methods = res["summary"]["methods"]
-    assert {"robust", "oracle", "nominal-best", "grid", "saturation-rule"} <= set(methods)
+    assert {"robust", "oracle", "nominal-best", "grid", "saturation-rule",
+            "saturation-rule-fit"} <= set(methods)  # fmt: skip
+    rule = res["rule"]
+    assert rule["fitted"]["pool_mean"] >= rule["robust_pool_mean"]  # never worse on its pool
     oracles = json.loads((out / "oracle_gains.json").read_text())
     assert [o["heldout_index"] for o in oracles] == [0, 1]
     for o in oracles:  # the oracle is the best candidate of its own search
         job = json.loads((out / "jobs" / f"oracle__d{o['heldout_index']}.json").read_text())
         assert o["search_score"] == max(h["score"] for h in job["history"])
-        assert job["n_candidates"] == 3 + 2  # robust, nominal, soft + 1 generation of 2
+        # robust, nominal and the rules' distinct soft gains, then 1 generation of 2
+        assert 2 + 2 <= job["n_candidates"] == len(job["history"]) <= 4 + 2
     for d in res["summary"]["per_draw"]:
         assert d["headroom"] == pytest.approx(d["oracle"] - d["robust"])
     md = (out / "headroom.md").read_text()
