@@ -16,7 +16,7 @@ nothing.
 
 The robot family (``robot_family``, :mod:`ilc_gym.family`): each episode's robot and
 task (plant, model Â, trajectory; on the digital task also feedback delay, encoder
-and position noise) is a :class:`RobotTask`, a simulator built from one
+and position noise) is a :class:`~ilc_gym.robot_family.RobotTask`, a simulator built from one
 :class:`~ilc_gym.family.RobotDraw`. ``"heldout"`` fixes one held-out draw for the
 env's life (so the batched vector env still makes one parallel kernel call);
 ``"train"`` draws a new training robot at every reset, and since robots differ in
@@ -27,18 +27,16 @@ trajectory and sample count, the runs are then stepped one kernel call per run
 from __future__ import annotations
 
 import dataclasses
-from collections import OrderedDict
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ilc_gym import family
 from ilc_gym.digital import DigitalSimulator
 from ilc_gym.gains import GainSpace, validate_gains
 from ilc_gym.learning_run import LearningRun, RunGroup
 from ilc_gym.mismatch import draw_model, heldout_models
 from ilc_gym.reward import RewardConfig, monotone_step, trial_reward
+from ilc_gym.robot_family import ROBOT_FAMILY_SPLITS, RobotFamily, RobotTask, check_family
 from ilc_gym.simulator import (
     DEFAULT_DIVERGENCE_BOUND,
     DEFAULT_FRICTION,
@@ -104,11 +102,6 @@ DEFAULT_BUDGET = 40
 ACTION_MODES = ("absolute", "increment")
 #: ``mismatch_split``: fresh draws from the env's RNG, or the fixed held-out set.
 MISMATCH_SPLITS = ("train", "heldout")
-#: ``robot_family``: None (the nominal robot), a fresh training draw at every reset, or
-#: one fixed held-out draw (``heldout_index``); see :mod:`ilc_gym.family`.
-ROBOT_FAMILY_SPLITS = ("train", "heldout")
-#: training robots' simulators kept for reuse (a draw repeats only by seed replay)
-_ROBOT_CACHE_SIZE = 64
 #: The keys ``reset(options=...)`` understands (anything else is a typo and raises).
 RESET_OPTIONS = ("gains", "mismatch_index")
 #: Size of the held-out mismatch set unless ``mismatch_heldout_n`` says otherwise.
@@ -154,16 +147,6 @@ def _resolve_trajectory(spec: object) -> DesiredTrajectory:
     except (TypeError, ValueError) as exc:
         msg = str(exc)
         raise ValueError(msg if msg.startswith("trajectory") else f"trajectory: {msg}") from None
-
-
-@dataclass(frozen=True)
-class RobotTask:
-    """One robot of the family as the env runs it: the draw, its simulator and the std of
-    the measurement noise per kernel column (q1, q2, dq1, dq2), or None."""
-
-    draw: family.RobotDraw
-    sim: ILCSimulator
-    noise_std: np.ndarray | None
 
 
 class EnvCore:
@@ -236,11 +219,10 @@ class EnvCore:
             joint_limits=joint_limits,
             load_torque=(0.0, 0.0) if load_torque is None else load_torque,
         )  # fmt: skip
-        given = {"plant": plant, "model": model, "trajectory": trajectory,
+        set_by_draw = {"plant": plant, "model": model, "trajectory": trajectory,
                  "mismatch_spread": mismatch_spread, "mismatch_split": mismatch_split,
                  "feedback_delay": feedback_delay, "encoder_counts": encoder_counts,
                  "measurement_noise": measurement_noise}  # fmt: skip
-        self._check_family(robot_family, heldout_index, given)
         if self.digital:
             for key in ("n_samples", "operator"):
                 given = n_samples if key == "n_samples" else operator
@@ -286,109 +268,36 @@ class EnvCore:
         # eq. (1) limits: on if either is given (the kernel saturates and counts)
         self.limits = torque_limits is not None or joint_limits is not None
         self._init_noise(measurement_noise, initial_state_noise, load_torque_noise)
-        self._init_family()
+        self._init_family(robot_family, heldout_index, set_by_draw)
         self.q_d = np.ascontiguousarray(self.sim.q_grid)  # (n, 2) desired q on the grid
 
     # -- the robot family --------------------------------------------------------------------
-    def _check_family(self, split: object, index: object, given: dict[str, Any]) -> None:
-        """Validate ``robot_family`` / ``heldout_index`` and refuse kwargs the draw sets."""
-        if split is not None:
-            check_choice(split, "robot_family", ROBOT_FAMILY_SPLITS)
-        self.robot_family: str | None = split  # type: ignore[assignment]
+    def _init_family(self, split: object, index: object, given: dict[str, Any]) -> None:
+        """``robot_family`` / ``heldout_index`` (:mod:`ilc_gym.robot_family`): validated;
+        a held-out env's simulator becomes its fixed robot's."""
+        split, index = check_family(split, index, given, self.digital)
+        self.robot_family, self.heldout_index = split, index
         self.family_train = split == "train"
-        if split == "heldout":
-            n = family.DEFAULT_FAMILY.n_heldout
-            if (
-                isinstance(index, bool)
-                or not isinstance(index, (int, np.integer))
-                or not 0 <= index < n
-            ):
-                raise ValueError(
-                    f'heldout_index must be an integer in [0, {n}) with robot_family="heldout",'
-                    f" got {index!r}"
-                )
-        elif index is not None:
-            raise ValueError(f'heldout_index needs robot_family="heldout" (got {index!r})')
-        self.heldout_index = None if index is None else int(index)
-        if split is None:
-            return
-        nominal = {"plant": "standard", "model": "estimated", "trajectory": "paper_eq9",
-                   "mismatch_spread": 0.0, "mismatch_split": "train", "feedback_delay": None,
-                   "encoder_counts": None, "measurement_noise": None}  # fmt: skip
-        if not self.digital:  # v0 has no delay or encoder; its noise option stays the user's
-            for key in ("feedback_delay", "encoder_counts", "measurement_noise"):
-                nominal.pop(key)
-        for key, default in nominal.items():
-            v = given[key]
-            if default is None:
-                same = v is None
-            elif isinstance(default, str):
-                same = isinstance(v, str) and v == default
-            else:
-                same = is_number(v) and v == default
-            if not same:
-                raise ValueError(
-                    f"{key} is set by the robot family draw: leave it at its default "
-                    f"({default!r}) with robot_family={split!r}, got {v!r}"
-                )
-
-    def _init_family(self) -> None:
-        """The robot of a held-out env (fixed) and the cache of training robots."""
-        self._robots: OrderedDict[int, RobotTask] = OrderedDict()
+        self.family: RobotFamily | None = None
         self.robot: RobotTask | None = None
-        if self.robot_family is None:
+        if split is None:
             return
         if self.digital:  # every draw has its own position noise (std may be ~0)
             self.noisy = self.per_trial = True
-        if self.robot_family == "heldout":
-            self.robot = self.robot_task(family.heldout_draw(self.heldout_index))
-            self.sim = self.robot.sim  # one fixed robot: the batched kernel still applies
+        self.family = RobotFamily(split, index, self._sim_kw, self.digital, self.noise_std)
+        self.robot = self.family.fixed
+        if self.robot is not None:  # one fixed robot: the batched kernel still applies
+            self.sim = self.robot.sim
             self.noise_std = self.robot.noise_std
-
-    def robot_task(self, draw: family.RobotDraw) -> RobotTask:
-        """The :class:`RobotTask` of ``draw``: plant (payload, friction), model Â,
-        trajectory (eq. 9 scaled) and, digital task, delay, encoder and noise of the draw;
-        every other setting is the env's. Cached by key."""
-        if draw.key in self._robots:
-            self._robots.move_to_end(draw.key)
-            return self._robots[draw.key]
-        kw = {
-            **self._sim_kw,
-            "plant": family.plant_params(draw),  # payload, friction scales (eq. 8)
-            "model": family.model_params(draw),  # Â with the draw's mismatch
-            "trajectory": family.trajectory(draw),  # eq. (9) scaled in amplitude and speed
-        }
-        if self.digital:
-            dk = family.digital_kwargs(draw)
-            kw["feedback_delay"], kw["encoder_counts"] = dk["feedback_delay"], dk["encoder_counts"]
-            std_q = float(dk["measurement_noise"][0])  # type: ignore[index]
-            sim: ILCSimulator = DigitalSimulator(**kw)
-            noise_std: np.ndarray | None = np.array([std_q, std_q, 0.0, 0.0])
-        else:
-            sim = ILCSimulator(**kw)
-            noise_std = self.noise_std
-        task = RobotTask(draw, sim, noise_std)
-        self._robots[draw.key] = task
-        if len(self._robots) > _ROBOT_CACHE_SIZE:
-            self._robots.popitem(last=False)
-        return task
 
     def draw_robot(self, rng: np.random.Generator) -> RobotTask | None:
         """The robot of a new episode: a training draw from ``rng`` (``"train"``), the
         fixed held-out robot (``"heldout"``, draws nothing) or None (no family)."""
-        if self.family_train:
-            return self.robot_task(family.train_draw(rng))
-        return self.robot
+        return None if self.family is None else self.family.draw(rng)
 
     def robot_info(self, robot: RobotTask | None) -> dict[str, Any]:
-        """``info["robot"]`` (the frozen :class:`~ilc_gym.family.RobotDraw`; ``.to_dict()``
-        for JSON) and, held-out, ``info["heldout_index"]``."""
-        if robot is None:
-            return {}
-        info: dict[str, Any] = {"robot": robot.draw}
-        if self.heldout_index is not None:
-            info["heldout_index"] = self.heldout_index
-        return info
+        """``info["robot"]`` and, held-out, ``info["heldout_index"]`` (empty without)."""
+        return {} if self.family is None else self.family.info(robot)
 
     # -- options beyond the paper -------------------------------------------------------
     def _init_mismatch(self, spread: object, split: object, n_heldout: object) -> None:

@@ -12,7 +12,7 @@ from agents import headroom
 from agents.headroom import HeadroomConfig, main
 from agents.headroom_report import share_ci
 from ilc_gym import family
-from ilc_gym.env_core import EnvCore
+from ilc_gym.robot_family import RobotFamily
 
 TINY = ["--n-heldout", "2", "--n-train", "1", "--n-rule-pool", "2", "--eval-seeds", "1",
         "--popsize", "2", "--robust-generations", "0", "--oracle-generations", "1",
@@ -60,13 +60,13 @@ def test_the_heldout_draws_are_fixed_and_never_seen_in_training(monkeypatch, tmp
     # the meta-trained PPO) is recorded: none is a held-out draw
     held = {d.values() for d in family.heldout_draws()}
     seen: list[family.RobotDraw] = []
-    original = EnvCore.robot_task
+    original = RobotFamily.task
 
     def spy(self, draw):
         seen.append(draw)
         return original(self, draw)
 
-    monkeypatch.setattr(EnvCore, "robot_task", spy)
+    monkeypatch.setattr(RobotFamily, "task", spy)
     monkeypatch.setattr(headroom, "SOFT_FACTORS", ((0.5, 0.5, 0.5, 0.5),))
     cfg = HeadroomConfig(n_train=2, n_rule_pool=3, popsize=2, robust_generations=1,
                          ppo_timesteps=64)  # fmt: skip
