@@ -73,6 +73,13 @@ PARTS: dict[str, Part] = {
         "ladder.json",
         f"budget ladder on TT3000ILC-v0: {_LADDER_NOTE}",
     ),
+    "headroom": Part(
+        "headroom_digital",
+        (("headroom", "--out", "{out}"),),
+        "headroom.json",
+        "robot family on TT3000DigitalILC-v0: 16 held-out draws, per-draw oracles vs robust "
+        "gains, saturation rules, tuners from scratch, meta-trained PPO",
+    ),
 }
 
 
