@@ -117,25 +117,32 @@ def _feedback(pe, traj, k, y1, y2, z1, z2, kp, kv):
     u_c = A_hat(y) [ddq_d + Kv (dq_d - z) + Kp (q_d - y)] + b_hat + D_hat z + f_hat + g_hat
     """
     c2 = math.cos(y2)
+    s2 = math.sin(y2)  # next to the cos, so that both come from one sincos call
     sh1, sh2 = _shapes(pe, y1, y2, z1, z2)
-    h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, c2, math.sin(y2), sh1, sh2)
+    h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, c2, s2, sh1, sh2)
     w1 = traj[k, 2, 0] + kv * (traj[k, 1, 0] - z1) + kp * (traj[k, 0, 0] - y1)
     w2 = traj[k, 2, 1] + kv * (traj[k, 1, 1] - z2) + kp * (traj[k, 0, 1] - y2)
     return h11 * w1 + h12 * w2 + m1, h12 * w1 + h22 * w2 + m2, c2
 
 
 @njit(cache=True, inline="always")
-def _diff(e, k, n, ts):
-    """Central first and second differences of e[:, j] at sample k, even extension at the ends."""
-    km = k - 1 if k > 0 else 1
-    kp = k + 1 if k < n - 1 else n - 2
-    m0, m1, z0, z1, p0, p1 = e[km, 0], e[km, 1], e[k, 0], e[k, 1], e[kp, 0], e[kp, 1]
-    return (
-        (p0 - m0) / (2.0 * ts),
-        (p1 - m1) / (2.0 * ts),
-        (p0 - 2.0 * z0 + m0) / (ts * ts),
-        (p1 - 2.0 * z1 + m1) / (ts * ts),
-    )
+def _learn(pe, traj, y, cos_y, u, lp, lv, ts, k, km, kp, u_next):
+    """u_l + A_hat(y_k) c_k at sample k into ``u_next[k]``: c_k = e''_k + Lv e'_k + Lp e_k
+    of the measured error e = q_d - y, with e' and e'' by central differences over the
+    neighbours ``km``, ``kp`` (k -+ 1 inside, the even extension at the ends)."""
+    m0 = traj[km, 0, 0] - y[km, 0]
+    m1 = traj[km, 0, 1] - y[km, 1]
+    z0 = traj[k, 0, 0] - y[k, 0]
+    z1 = traj[k, 0, 1] - y[k, 1]
+    p0 = traj[kp, 0, 0] - y[kp, 0]
+    p1 = traj[kp, 0, 1] - y[kp, 1]
+    cc1 = (p0 - 2.0 * z0 + m0) / (ts * ts) + lv * ((p0 - m0) / (2.0 * ts)) + lp * z0
+    cc2 = (p1 - 2.0 * z1 + m1) / (ts * ts) + lv * ((p1 - m1) / (2.0 * ts)) + lp * z1
+    c2 = cos_y[k]
+    h11 = pe[0] + 2.0 * pe[1] * c2  # eq. (8) of the model at the measured q
+    h12 = pe[2] + pe[1] * c2
+    u_next[k, 0] = u[k, 0] + h11 * cc1 + h12 * cc2
+    u_next[k, 1] = u[k, 1] + h12 * cc1 + pe[2] * cc2
 
 
 @njit(cache=True)
@@ -156,21 +163,31 @@ def _zero_phase(x, kq, start):
     b1 = 2.0 * b0
     a1 = 2.0 * (k2 - 1.0) * norm
     a2 = (1.0 - math.sqrt(2.0) * kq + k2) * norm
-    for j in range(2):
-        for direction in range(2):
-            first = 0 if direction == 0 else n - 1
-            step = 1 if direction == 0 else -1
-            x0 = start[j] if direction == 0 else x[first, j]
-            s1 = (1.0 - b0) * x0  # steady state of the transposed direct form II
-            s2 = (b0 - a2) * x0
-            k = first
-            for _ in range(n):
-                xi = x[k, j]
-                yi = b0 * xi + s1
-                s1 = b1 * xi - a1 * yi + s2
-                s2 = b0 * xi - a2 * yi
-                x[k, j] = yi
-                k += step
+    # The two joints run in one loop: each pass is a chain of dependent multiply-adds,
+    # so two independent chains side by side take about the time of one (the
+    # arithmetic of each joint is unchanged).
+    for direction in range(2):
+        first = 0 if direction == 0 else n - 1
+        step = 1 if direction == 0 else -1
+        x0 = start[0] if direction == 0 else x[first, 0]
+        w0 = start[1] if direction == 0 else x[first, 1]
+        s1 = (1.0 - b0) * x0  # steady state of the transposed direct form II
+        s2 = (b0 - a2) * x0
+        t1 = (1.0 - b0) * w0
+        t2 = (b0 - a2) * w0
+        k = first
+        for _ in range(n):
+            xi = x[k, 0]
+            yi = b0 * xi + s1
+            s1 = b1 * xi - a1 * yi + s2
+            s2 = b0 * xi - a2 * yi
+            x[k, 0] = yi
+            wi = x[k, 1]
+            zi = b0 * wi + t1
+            t1 = b1 * wi - a1 * zi + t2
+            t2 = b0 * wi - a2 * zi
+            x[k, 1] = zi
+            k += step
 
 
 @njit(cache=True)
@@ -181,19 +198,12 @@ def _update(pe, traj, y, cos_y, u, lp, lv, ts, kq, ext_arr, bound, u_next, stats
     to U^max. Returns False (stats set to the bound) if u_{l+1} is not finite.
     """
     n = u.shape[0]
-    err = np.empty((n, 2))
-    for k in range(n):
-        err[k, 0] = traj[k, 0, 0] - y[k, 0]
-        err[k, 1] = traj[k, 0, 1] - y[k, 1]
-    for k in range(n):
-        de1, de2, dde1, dde2 = _diff(err, k, n, ts)
-        cc1 = dde1 + lv * de1 + lp * err[k, 0]
-        cc2 = dde2 + lv * de2 + lp * err[k, 1]
-        c2 = cos_y[k]
-        h11 = pe[0] + 2.0 * pe[1] * c2  # eq. (8) of the model at the measured q
-        h12 = pe[2] + pe[1] * c2
-        u_next[k, 0] = u[k, 0] + h11 * cc1 + h12 * cc2
-        u_next[k, 1] = u[k, 1] + h12 * cc1 + pe[2] * cc2
+    # the ends (even extension: e_{-1} = e_1, e_N = e_{N-2}) apart, so that the
+    # interior loop has no branch and the compiler can vectorize it
+    _learn(pe, traj, y, cos_y, u, lp, lv, ts, 0, 1, 1, u_next)
+    for k in range(1, n - 1):
+        _learn(pe, traj, y, cos_y, u, lp, lv, ts, k, k - 1, k + 1, u_next)
+    _learn(pe, traj, y, cos_y, u, lp, lv, ts, n - 1, n - 2, n - 2, u_next)
     if kq > 0.0:  # u_{l+1} = Q[u_l + L c_l]
         _zero_phase(u_next, kq, u[0])
     umax1, umax2 = ext_arr[0], ext_arr[1]

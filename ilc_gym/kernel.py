@@ -88,6 +88,18 @@ def _shape(x: float, code: float, eps: float) -> float:
         if x < 0.0:
             return -1.0
         return 0.0
+    # Exact shortcut: tanh(r) rounds to +-1.0 for |r| >= 19.1 (1 - tanh(r) < 2^-54, half
+    # an ulp below 1; glibc returns +-1 from |r| >= 22 without computing, below that it
+    # takes expm1). |x| >= 20 eps implies |fl(x / eps)| >= 19.5 (>= 19.99 unless eps is
+    # subnormal), so the division and the libm call are skipped with the same result
+    # bit for bit (tests/test_digital_bits.py checks libm's tanh on [19.5, 22]).
+    # ``0 < eps < inf`` keeps the shortcut off for widths where it would not hold.
+    if 0.0 < eps < math.inf:
+        thr = 20.0 * eps
+        if x >= thr:
+            return 1.0
+        if x <= -thr:
+            return -1.0
     return math.tanh(x / eps)
 
 
