@@ -133,15 +133,37 @@ def test_applied_torque_never_exceeds_u_max_while_requests_do():
 
 
 def test_paper_gains_converge_and_rise_only_at_the_sensor_floor():
-    # Over 16 encoder offsets: 0.086 rad -> about 3 counts by trial 39; the rises at the
-    # floor are a wiggle of ~2 counts (median 2.0, max 3.0 measured), far below e_0.
+    """Issue 9's "monotone within 2 encoder counts", as measured, and why it is not 1.
+
+    Over 16 encoder offsets the paper's gains go from e_0 = 0.086 rad to about 3 counts
+    (median 3.1 at trial 39, floor reached by trial ~7). The largest rise of e_l^max
+    between trials is median 2.0 counts, max 3.0 (2.96) counts. Every rise comes after
+    the error has reached the floor (none while e_l > 6 counts), mostly on joint 2 and
+    in the interior of the trial (excluding 0.3 s at both ends changes nothing, so it
+    is not the even extension or the Q-filter start), and the measured error rises as
+    much as the true one (2.0 counts). The cause is quantization, not a defect: the
+    learning acts on encoder readings, so below ~3 counts it learns the quantization
+    error (twice differenced, through the 20 Hz Q-filter) and the true error performs
+    a stationary walk, not a drift: over 120 trials the change from trial 10 on has
+    mean 0.00 and std 1.0 counts, half the changes are rises, the largest 3.9 counts.
+    The same run with an ideal sensor is monotone to 0.03 counts (below); a 4x finer
+    encoder (2**20) shrinks the rises 4x (median 0.5 counts of 2**18, i.e. 2 of its
+    own); the ideal tachometer halves them (median 1.0, max 1.7); the noise bandwidth
+    sets them (Q-filter 10 / 20 / 40 Hz: median 1.9 / 2.0 / 2.6 counts, velocity
+    low-pass 50 / 100 / 200 Hz: 1.4 / 2.0 / 2.8).
+    """
     sim = DigitalSimulator()
     _, res = _returns(sim, PAPER_GAINS)
     count = sim.resolution
-    rise = np.diff(res.e_max, axis=1).max(axis=1) / count
+    steps = np.diff(res.e_max, axis=1) / count
+    rise = steps.max(axis=1)
     assert np.all(np.abs(res.e_max[:, 0] - 0.0861) < 2e-4)
     assert np.all(res.e_max[:, -1] < 6 * count)
-    assert np.median(rise) <= 2.5 and rise.max() <= 4.0
+    assert np.median(rise) <= 2.5 and rise.max() <= 3.5  # measured 2.0 and 2.96
+    above_floor = res.e_max[:, :-1] > 6 * count  # no rise before the floor is reached
+    assert np.all(steps[above_floor] <= 0.0)
+    ideal = DigitalSimulator(encoder_counts=0)  # the same loop with an ideal sensor
+    assert (np.diff(ideal.run(PAPER_GAINS, 40).e_max) / count).max() < 0.1  # measured 0.03
 
 
 def test_good_gains_converge_monotone_within_one_encoder_count():
