@@ -46,7 +46,14 @@ offsets into locals, and the trajectory, feedforward, noise and difference stenc
 are read element by element. (Every array view made inside a loop, such as
 ``traj[k]`` or a parameter vector handed to an inlined helper, costs two atomic
 reference-count updates.) The arithmetic, and so every result bit, is that of the
-array version (tests/test_digital_kernel_paths.py).
+array version (tests/test_digital_kernel_paths.py). About 60 % of a trial is libm:
+five sincos per sample (four RK4 stages and the feedback, whose sin and cos are taken
+side by side so that they fuse) and the tanh of the Coulomb shapes, which
+:func:`ilc_gym.kernel._shape` skips where it is exactly +-1 (|v| >= 20 eps, about 70 %
+of the samples; the calls left are the slow ones, near rest). The learning update
+runs its interior samples without branches and filters both joints in one loop (two
+independent recursions side by side). None of this changes a bit of any output
+(tests/test_digital_bits.py pins whole learning runs from before these changes).
 """
 
 from __future__ import annotations

@@ -14,10 +14,13 @@ Regenerate (only with the unmodified kernel!): ``python tests/test_digital_bits.
 from __future__ import annotations
 
 import hashlib
+import math
 
 import numpy as np
 import pytest
+from numba import njit
 
+from ilc_gym import kernel
 from ilc_gym.digital import DigitalSimulator
 from ilc_gym.learning_run import LearningRun
 
@@ -137,3 +140,37 @@ if __name__ == "__main__":  # regenerate the pins (with the unmodified kernel on
         e0, d = _run(case, True)
         assert _run(case, False) == (e0, d)
         print(f'    "{case}": ("{e0}", "{d}"),')
+
+
+@njit
+def _libm_tanh(r):  # the libm tanh the kernels call
+    out = np.empty_like(r)
+    for i in range(r.size):
+        out[i] = math.tanh(r[i])
+    return out
+
+
+@njit
+def _shapes_of(x, eps):
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = kernel._shape(x[i], 1.0, eps)
+    return out
+
+
+def test_tanh_is_exactly_one_where_the_shortcut_skips_it():
+    # kernel._shape returns +-1 for |x| >= 20 eps without calling tanh(x / eps); that is
+    # exact because libm's tanh rounds to +-1.0 from |r| ~ 19.1 on (checked on [19.5, 23])
+    rng = np.random.default_rng(0)
+    r = np.concatenate([rng.uniform(19.5, 23.0, 200_000), [19.5, 20.0, 21.999999999, 22.0]])
+    assert np.all(_libm_tanh(r) == 1.0) and np.all(_libm_tanh(-r) == -1.0)
+    for eps in (1e-2, 3e-3, 0.5, 7.0, 1e-300, 5e-324, 1e300):  # normal, subnormal, huge
+        thr = 20.0 * eps
+        x = np.concatenate([
+            rng.uniform(-40.0, 40.0, 20_000) * eps,
+            [thr, -thr, np.nextafter(thr, 0.0), -np.nextafter(thr, 0.0), 0.0, -0.0],
+            [np.inf, -np.inf, np.nan],
+        ])  # fmt: skip
+        with np.errstate(all="ignore"):
+            want = _libm_tanh(x / eps)
+        assert _shapes_of(x, eps).tobytes() == want.tobytes(), eps
