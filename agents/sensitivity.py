@@ -84,12 +84,17 @@ def sensitivity_table(
     r = constant_gain_returns(env_id, np.stack(rows), seeds, env_kwargs)
     mean = r.mean(axis=1)
     sem = r.std(axis=1, ddof=1) / math.sqrt(r.shape[1])
-    pooled = np.sqrt(sem**2 + sem[0] ** 2)  # standard error of a difference to "best"
+    # every row ran on the same seeds (common random numbers: the same encoder offsets and
+    # draws), so the standard error of a change from "best" is that of the per-seed
+    # differences (paired); the rows' own spreads are mostly the seeds' shared part
+    diff = r - r[0]
+    sem_d = diff.std(axis=1, ddof=1) / math.sqrt(r.shape[1])
     out = []
-    for i, (lab, g, m, s, p) in enumerate(zip(labels, rows, mean, sem, pooled, strict=True)):
+    for i, (lab, g, m, s, p) in enumerate(zip(labels, rows, mean, sem, sem_d, strict=True)):
         out.append({
             "setting": lab, "gains": g.tolist(), "mean": float(m), "sem": float(s),
-            "delta": float(m - mean[0]), "delta_in_sem": _in_sem(m - mean[0], p) if i else 0.0,
+            "delta": float(m - mean[0]), "sem_delta": float(p),
+            "delta_in_sem": _in_sem(m - mean[0], p) if i else 0.0,
         })  # fmt: skip
     return out
 
@@ -97,8 +102,8 @@ def sensitivity_table(
 def _markdown(rows: list[dict[str, Any]], env_id: str, n_seeds: int) -> str:
     lines = [
         f"Return of constant gains on `{env_id}`, {n_seeds} seeds (one episode each; mean ± "
-        "standard error; Δ is the change from the best gains, and Δ/σ that change in "
-        "standard errors of the difference).",
+        "standard error; Δ is the change from the best gains ± its paired standard error, "
+        "the rows sharing their seeds, and Δ/σ that change in those standard errors).",
         "",
         "| setting | Kp, Kv, Lp, Lv | return | Δ | Δ/σ |",
         "|---|---|---|---|---|",
@@ -107,7 +112,7 @@ def _markdown(rows: list[dict[str, Any]], env_id: str, n_seeds: int) -> str:
         g = ", ".join(f"{x:.4g}" for x in r["gains"])
         lines.append(
             f"| {r['setting']} | {g} | {r['mean']:.2f} ± {r['sem']:.2f} | "
-            f"{r['delta']:+.2f} | "
+            f"{r['delta']:+.2f} ± {r['sem_delta']:.2f} | "
             + ("n/a" if r["delta_in_sem"] is None else f"{r['delta_in_sem']:+.1f}")
             + " |"
         )

@@ -22,19 +22,16 @@ def test_constant_gain_returns_use_the_same_seeds_for_every_row():
 @pytest.mark.slow
 def test_moving_any_committed_best_gain_by_four_lowers_the_mean_return():
     # From the committed best gains, each gain x 4 or / 4 loses by more than twice the
-    # standard error of the difference (16 seeds); the corner of the box loses too.
+    # paired standard error of the difference over 64 seeds; the corner loses too. The
+    # smallest loss is Lv / 4: Lv's optimum is a shallow plateau (measured at 64 seeds in
+    # experiments/results/digital/sensitivity.md), the other moves lose 5 to 90 units.
     best = json.loads((RESULTS / "sensitivity.json").read_text())["rows"][0]["gains"]
     rows = {
-        r["setting"]: r for r in sensitivity_table("TT3000DigitalILC-v0", best, list(range(16)))
+        r["setting"]: r for r in sensitivity_table("TT3000DigitalILC-v0", best, list(range(64)))
     }
     for name in ("Kp", "Kv", "Lp", "Lv"):
         for f in ("0.25", "4"):
             row = rows[f"{name} x {f}"]
-            if (name, f) == ("Lv", "4"):
-                # the one flat direction (measured with 32 seeds: -0.9 +- 1.7): Lv from
-                # 20 to 80 s^-1 is as good; the README's sensitivity table says so
-                assert abs(row["delta_in_sem"]) < 2.0, row
-                continue
             assert row["delta_in_sem"] < -2.0, (name, f, row)
     assert rows["corner (all g_max)"]["delta_in_sem"] < -2.0
 
