@@ -19,6 +19,7 @@ from ilc_gym.cli_common import Parser, UsageError, guarded, writable_file
 
 __all__ = [
     "METHODS",
+    "RL_METHODS",
     "add_env_arguments",
     "check_budget",
     "check_storage",
@@ -30,7 +31,10 @@ __all__ = [
 
 METHODS = (
     "heuristic", "grid", "optuna-tpe", "optuna-cmaes", "optuna-gp", "ppo", "sac", "td3",
+    "ppo-tuned", "sac-tuned", "td3-tuned",
 )  # fmt: skip
+#: RL method ids: the default hyperparameters, and those ``ilc-gym rl-search`` tuned
+RL_METHODS = ("ppo", "sac", "td3", "ppo-tuned", "sac-tuned", "td3-tuned")
 
 
 def make_tuner(
@@ -43,7 +47,8 @@ def make_tuner(
     tensorboard: str | Path | None = None,
 ) -> Tuner:
     """The tuner for ``method`` (RL methods in ``action_mode`` and logging to TensorBoard
-    in ``tensorboard``; others ignore both)."""
+    in ``tensorboard``; others ignore both). ``<algo>-tuned`` is the RL agent with the
+    hyperparameters of ``agents/hyperparams/tuned/<algo>.yml`` (``ilc-gym rl-search``)."""
     if method == "heuristic":
         from agents.heuristic import HeuristicTuner
 
@@ -56,12 +61,14 @@ def make_tuner(
         from agents.optuna_tuner import OptunaTuner
 
         return OptunaTuner(method.split("-")[1], storage=storage, out_dir=out_dir)
-    if method in ("ppo", "sac", "td3"):
+    if method in RL_METHODS:
         from agents.rl import RLTuner
 
         return RLTuner(
-            method, action_mode, hyperparams=rl_overrides, out_dir=out_dir,
-            tensorboard=tensorboard,
+            method.removesuffix("-tuned"), action_mode, hyperparams=rl_overrides,
+            out_dir=out_dir, tensorboard=tensorboard, tuned=method.endswith("-tuned"),
+            # the tuned methods run as their search did (rl_search: 1 thread for all)
+            **({"torch_threads": 1} if method.endswith("-tuned") else {}),
         )  # fmt: skip
     raise ValueError(f"method must be one of {METHODS}, got {method!r}")
 
@@ -238,7 +245,7 @@ def _main(argv: list[str]) -> int:
 
 
 def _result_name(method: str, action_mode: str) -> str:
-    rl = method in ("ppo", "sac", "td3")
+    rl = method in RL_METHODS
     return f"{method}-inc" if rl and action_mode == "increment" else method
 
 

@@ -29,8 +29,10 @@ reach every tuner and the evaluation. Generalization to held-out model mismatch
 ``--generalize-from DIR`` on an existing comparison's ``results.json`` (no tuning),
 write ``generalization.{md,csv,json,png}`` to ``--out``.
 
-Method ids: heuristic, grid, optuna-tpe, optuna-cmaes, optuna-gp, ppo, sac, td3 and the
-increment-mode agents ppo-inc, sac-inc, td3-inc.
+Method ids: heuristic, grid, optuna-tpe, optuna-cmaes, optuna-gp, ppo, sac, td3, the
+increment-mode agents ppo-inc, sac-inc, td3-inc, and ppo-tuned, sac-tuned, td3-tuned
+(the hyperparameters ``ilc-gym rl-search`` found, ``agents/hyperparams/tuned/``; only
+for the env ids they were searched on, and not part of the default method list).
 """
 
 from __future__ import annotations
@@ -52,17 +54,22 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.base import TuningResult
-from agents.cli import add_env_arguments, check_budget, env_kwargs_from_args
+from agents.cli import RL_METHODS, add_env_arguments, check_budget, env_kwargs_from_args
 from agents.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
 from agents.jobs import EXECUTORS, atomic_write_text, check_out_dir, prepare_out, run_jobs
 from ilc_gym.cli_common import Parser, UsageError, guarded
 
-__all__ = ["ALL_METHODS", "FULL", "QUICK", "main", "run_comparison"]
+__all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
+           "run_comparison"]  # fmt: skip
 
 ALL_METHODS = (
     "heuristic", "grid", "optuna-tpe", "optuna-cmaes", "optuna-gp",
     "ppo", "ppo-inc", "sac", "sac-inc", "td3", "td3-inc",
 )  # fmt: skip
+#: RL agents with the hyperparameters of ``ilc-gym rl-search`` (opt-in: not in the defaults)
+TUNED_METHODS = ("ppo-tuned", "sac-tuned", "td3-tuned")
+#: every method id ``--methods`` accepts
+METHOD_CHOICES = ALL_METHODS + TUNED_METHODS
 #: presets: trial budget per run and seeds
 QUICK = {"budget": 1000, "seeds": [0, 1, 2, 3, 4]}
 FULL = {"budget": 20000, "seeds": [0, 1, 2, 3, 4]}
@@ -98,7 +105,7 @@ def job_specs(
                 "out": str(root),
                 "storage": f"sqlite:///{root / 'optuna' / (name + '.db')}"
                 if base.startswith("optuna") else None,
-                "run_dir": str(root / "runs" / name) if base in ("ppo", "sac", "td3") else None,
+                "run_dir": str(root / "runs" / name) if base in RL_METHODS else None,
             })  # fmt: skip
     return specs
 
@@ -303,8 +310,9 @@ def _parser() -> Parser:
         "--methods",
         nargs="+",
         default=None,
-        choices=ALL_METHODS,
-        help="methods (default: all; with --generalize-from: all in results.json)",
+        choices=METHOD_CHOICES,
+        help="methods (default: all but the -tuned ones; with --generalize-from: all in "
+        "results.json)",
     )
     p.add_argument("--out", type=str, default="runs/compare",
                    help="output folder; rerunning the same command there resumes it")  # fmt: skip

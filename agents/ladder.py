@@ -380,13 +380,13 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym ladder``."""
     from agents.cli import add_env_arguments, env_kwargs_from_args
-    from agents.compare import ALL_METHODS
+    from agents.compare import ALL_METHODS, METHOD_CHOICES
     from agents.jobs import EXECUTORS, prepare_out
 
     argv = sys.argv[1:] if argv is None else list(argv)
     p = argparse.ArgumentParser(prog="ilc-gym ladder", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=ALL_METHODS)
+    p.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=METHOD_CHOICES)
     p.add_argument("--budgets", type=int, nargs="+", default=list(DEFAULT_BUDGETS),
                    help=f"ILC trials per run (default {list(DEFAULT_BUDGETS)})")  # fmt: skip
     p.add_argument("--seeds", type=int, default=10, help="seeds at budgets <= --small-max")

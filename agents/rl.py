@@ -21,14 +21,17 @@ Logs: SB3's CSV logger (plus TensorBoard if installed and asked for) under
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import importlib.util
 import time
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 import yaml
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -41,23 +44,53 @@ from agents.base import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
 from agents.evaluate import rollout_policy
 from agents.sb3_vec import make_sb3_vec_env
 
-__all__ = ["ACTION_MODES", "ALGOS", "BudgetCallback", "RLTuner", "load_hyperparams", "load_model"]
+__all__ = [
+    "ACTION_MODES",
+    "ALGOS",
+    "DEFAULT_TORCH_THREADS",
+    "BudgetCallback",
+    "RLTuner",
+    "load_hyperparams",
+    "load_model",
+    "torch_threads",
+]
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
+#: torch intra-op threads while tuning, per algorithm (:func:`torch_threads`). SAC and
+#: TD3 train with 1 thread: 5-10 times faster under load and, checked on the digital
+#: task (budget 1,000, seeds 0 and 1, and ``compare --quick --preset digital``), the
+#: same results to the last bit as with torch's default. PPO keeps torch's default
+#: (None): with 1 thread its results differ in the last bits, and the committed PPO
+#: numbers were made with the default. The ``-tuned`` methods use 1 thread throughout,
+#: as their search did.
+DEFAULT_TORCH_THREADS: dict[str, int | None] = {"ppo": None, "sac": 1, "td3": 1}
 ACTION_MODES = ("absolute", "increment")
 
 
-def load_hyperparams(algo: str, env_id: str = ENV_ID, path: str | Path | None = None) -> dict:
-    """The hyperparameters of ``algo`` for ``env_id`` from its YAML file."""
+def load_hyperparams(
+    algo: str, env_id: str = ENV_ID, path: str | Path | None = None, *, tuned: bool = False
+) -> dict:
+    """The hyperparameters of ``algo`` for ``env_id`` from its YAML file.
+
+    ``path`` None reads the package's default file ``agents/hyperparams/<algo>.yml``,
+    or with ``tuned`` the file that ``ilc-gym rl-search`` wrote,
+    ``agents/hyperparams/tuned/<algo>.yml`` (only the env ids it was searched on).
+    """
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    if path is not None and tuned:
+        raise ValueError("give either path or tuned=True, not both")
     if path is None:
-        text = resources.files("agents").joinpath("hyperparams", f"{algo}.yml").read_text()
+        parts = ("hyperparams", "tuned", f"{algo}.yml") if tuned else ("hyperparams", f"{algo}.yml")
+        text = resources.files("agents").joinpath(*parts).read_text()
     else:
         text = Path(path).read_text()
     table = yaml.safe_load(text)
     if env_id not in table:
-        raise ValueError(f"env_id {env_id!r} not in the {algo} hyperparameters ({sorted(table)})")
+        which = "tuned " if tuned else ""
+        raise ValueError(
+            f"env_id {env_id!r} not in the {which}{algo} hyperparameters ({sorted(table)})"
+        )
     return dict(table[env_id])
 
 
@@ -115,6 +148,30 @@ def _build_kwargs(algo: str, hp: dict, n_timesteps: int, n_envs: int) -> dict:
     return kw
 
 
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``torch.set_num_threads(n)`` (None: leave torch's setting),
+    then restore the previous count.
+
+    Why SAC and TD3 train with 1 (:data:`DEFAULT_TORCH_THREADS`): the policies are
+    small MLPs, where intra-op threads buy little, and torch's OpenMP workers wait for
+    each other at every op. On a loaded machine (the numba kernel's threads, other
+    jobs) a descheduled worker stalls every gradient step: SAC at a 1,000-trial budget
+    on the digital task took 30-113 s with torch's default 2 threads against 4.5-10 s
+    with 1, on the same 2 loaded cores, with the same result to the last bit (see
+    ``experiments/results/rl_tuned_digital/README.md``).
+    """
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def load_model(path: str | Path, algo: str) -> BaseAlgorithm:
     """Load a saved model (``.zip``) of ``algo`` on the CPU."""
     if algo not in ALGOS:
@@ -135,6 +192,11 @@ class RLTuner:
             True: in ``out_dir/logs``; None/False: no TensorBoard (needs the
             ``tensorboard`` package, in the ``rl`` extra).
         eval_seed: reset seed of the separate evaluation env.
+        tuned: read the hyperparameters of ``ilc-gym rl-search``
+            (``agents/hyperparams/tuned/<algo>.yml``) instead of the default file; the
+            tuner is then named ``<algo>-tuned``.
+        torch_threads: torch's intra-op threads while tuning (:func:`torch_threads`;
+            None: torch's own setting; "default": :data:`DEFAULT_TORCH_THREADS`).
     """
 
     def __init__(
@@ -147,6 +209,8 @@ class RLTuner:
         tensorboard: bool | str | Path | None = None,
         eval_seed: int = 0,
         verbose: int = 0,
+        tuned: bool = False,
+        torch_threads: int | str | None = "default",
     ) -> None:
         if algo not in ALGOS:
             raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
@@ -158,7 +222,18 @@ class RLTuner:
             raise ValueError("tensorboard=True logs into out_dir/logs: give out_dir or a folder")
         self.algo = algo
         self.action_mode = action_mode
-        self.name = algo if action_mode == "absolute" else f"{algo}-inc"
+        self.tuned = bool(tuned)
+        if torch_threads == "default":
+            torch_threads = DEFAULT_TORCH_THREADS[algo]
+        if torch_threads is not None and (
+            isinstance(torch_threads, (str, bool)) or int(torch_threads) < 1
+        ):
+            raise ValueError(
+                f'torch_threads must be >= 1, None or "default", got {torch_threads!r}'
+            )
+        self.torch_threads = torch_threads
+        base = f"{algo}-tuned" if self.tuned else algo
+        self.name = base if action_mode == "absolute" else f"{base}-inc"
         self.overrides = dict(hyperparams or {})
         self.out_dir = None if out_dir is None else Path(out_dir)
         #: True: TensorBoard next to the CSV log; a folder: one run folder in it per tune()
@@ -170,11 +245,18 @@ class RLTuner:
         self.model: BaseAlgorithm | None = None
 
     def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+        """Train within ``budget`` env steps (training + the evaluation episode) from
+        ``seed``; the result is the trained policy's deterministic schedule."""
+        with torch_threads(self.torch_threads):
+            return self._tune(budget, seed, env_kwargs)
+
+    def _tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
         t0 = time.perf_counter()
         env_kwargs = {**dict(env_kwargs or {}), "action_mode": self.action_mode}
         cfg = EnvConfig.from_env_kwargs(env_kwargs)
         # deep copy: SB3 writes into policy_kwargs (e.g. SAC adds use_sde)
-        hp = copy.deepcopy({**load_hyperparams(self.algo, cfg.env_id), **self.overrides})
+        table = load_hyperparams(self.algo, cfg.env_id, tuned=self.tuned)
+        hp = copy.deepcopy({**table, **self.overrides})
         policy = hp.pop("policy", "MlpPolicy")
         train_budget = int(budget) - cfg.horizon  # the evaluation episode is charged too
         n_timesteps = min(int(hp.pop("n_timesteps")), train_budget)
@@ -218,6 +300,8 @@ class RLTuner:
             "eval_seed": self.eval_seed,
             "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
         }
+        if self.tuned:  # only then: the default methods' results stay byte for byte
+            extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
         if self.out_dir is not None:
             model.save(self.out_dir / "model.zip")
             extra["model_path"] = str(self.out_dir / "model.zip")

@@ -4,11 +4,13 @@ rl-zoo3 (``rl_zoo3/hyperparams_opt.py``) tunes every agent before it reports a n
 this copies its idea without depending on it (rl-zoo3 pins ``gymnasium<1.3``). Each
 Optuna trial samples hyperparameters from rl-zoo3's spaces (:func:`sample_params`),
 trains the agent from scratch with the benchmark's own tuner
-(:class:`agents.rl.RLTuner`) for ``--n-timesteps`` env steps on each **training
-seed**, and scores the trained policy by its mean deterministic episode return on
-separate **evaluation seeds** (the referee, :func:`agents.evaluate.evaluate`). With
-the robot family wired into the envs, ``--env-kwargs`` selects training robots the
-same way; held-out robots are never used here.
+(:class:`agents.rl.RLTuner`) with a trial budget of ``--n-timesteps`` env steps (the
+budget a tuner gets in ``compare``/``ladder``: training plus its one evaluation
+episode) on each **training seed**, and scores the trained policy by its mean
+deterministic episode return on separate **evaluation seeds** (the referee,
+:func:`agents.evaluate.evaluate`). With the robot family wired into the envs,
+``--env-kwargs`` selects training robots the same way; held-out robots are never used
+here (until then the search runs on the nominal task's seeds alone).
 
 Differences from rl-zoo3, and why:
 
@@ -23,10 +25,16 @@ Differences from rl-zoo3, and why:
   SB3 refuses (``ValueError``/``AssertionError``) is pruned, as rl-zoo3 does, and its
   ILC trials still count.
 
+Seeds: ``compare`` and ``ladder`` run seeds 0, 1, ... (each RL run's sub-env i resets
+with seed + i) and score on reset seed 0, so the defaults here train on seeds 1000 and
+1001 and score on 2000-2002: the tuned hyperparameters never saw a seed they are later
+compared on.
+
 What the search costs, in ILC trials (env steps; reported in ``search.json`` and the
-YAML header): per Optuna trial, ``n_timesteps`` of training on each training seed, plus
-``horizon x len(eval_seeds)`` for evaluating each trained model (:func:`trial_cost`;
-training may stop a vector step short of ``n_timesteps``, the count is what was spent).
+YAML header): per Optuna trial and training seed, one tuner run of budget
+``n_timesteps`` (its training plus its evaluation episode on the first evaluation
+seed), plus ``horizon`` per further evaluation seed (:func:`trial_cost`; training may
+stop a vector step short of the budget, the count is what was spent).
 
 Writes to ``--out``: ``<algo>.yml`` (the best trial's hyperparameters in the format of
 ``agents/hyperparams/*.yml``: one entry per env id, loadable with
@@ -99,9 +107,10 @@ def sample_params(algo: str, trial: Any) -> dict[str, Any]:
 
 
 def trial_cost(n_timesteps: int, n_train: int, n_eval: int, horizon: int) -> int:
-    """ILC trials one Optuna trial may spend: training on each training seed, plus one
-    evaluation episode per evaluation seed of each trained model."""
-    return n_train * (n_timesteps + horizon * n_eval)
+    """ILC trials one Optuna trial may spend: one tuner run of budget ``n_timesteps``
+    (training + its evaluation episode on the first evaluation seed) per training seed,
+    plus one episode on each further evaluation seed of each trained model."""
+    return n_train * (n_timesteps + horizon * (n_eval - 1))
 
 
 def _plain(x: Any) -> Any:
@@ -152,21 +161,25 @@ def search(
     def objective(trial: optuna.Trial) -> float:
         hp = sample_params(algo, trial)
         trial.set_user_attr("hyperparams", _plain(hp))
-        returns, spent = [], 0
+        returns, spent, t_trial = [], 0, time.perf_counter()
         try:
             for s in train_seeds:
-                tuner = RLTuner(algo, hyperparams=hp)
+                # the tuner's own (charged) evaluation episode runs on the first eval seed,
+                # so no trial of the search touches a seed outside train/eval seeds
+                tuner = RLTuner(algo, hyperparams=hp, eval_seed=eval_seeds[0], torch_threads=1)
                 res = tuner.tune(n_timesteps, s, env_kwargs)
-                spent += res.trials_spent
-                for e in eval_seeds:  # the referee: not the training seeds
+                spent += res.trials_spent  # training + that evaluation episode
+                for i, e in enumerate(eval_seeds):  # the referee: not the training seeds
                     ev = evaluate(tuner.model, env_kwargs, eval_seed=e)
                     returns.append(ev["episode_return"])
-                    spent += cfg.horizon  # the eval episode
+                    if i:  # eval seed 0's episode is the one the tuner already paid for
+                        spent += cfg.horizon
         except (ValueError, AssertionError) as exc:  # a combination SB3 refuses: as rl-zoo3
             trial.set_user_attr("ilc_trials", spent)
             trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
             raise optuna.TrialPruned() from exc
         trial.set_user_attr("ilc_trials", spent)
+        trial.set_user_attr("wall_time", time.perf_counter() - t_trial)
         return float(np.mean(returns))
 
     done = sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
@@ -190,7 +203,8 @@ def search(
                                            cfg.horizon),
         "wall_time_this_call": time.perf_counter() - t0,
         "trials": [{"number": t.number, "value": t.value, "params": t.params,
-                    "ilc_trials": t.user_attrs["ilc_trials"]} for t in trials],
+                    "ilc_trials": t.user_attrs["ilc_trials"],
+                    "wall_time": t.user_attrs.get("wall_time")} for t in trials],
     }  # fmt: skip
     (out / "search.json").write_text(json.dumps(summary, indent=1))
     header = (
@@ -220,9 +234,16 @@ def main(argv: list[str] | None = None) -> int:
         help="completed Optuna trials (total over reruns: resumable)",
     )
     p.add_argument("--n-timesteps", type=int, default=20000,
-                   help="env steps (ILC trials) of training per seed")  # fmt: skip
-    p.add_argument("--train-seeds", type=int, nargs="+", default=[0, 1])
-    p.add_argument("--eval-seeds", type=int, nargs="+", default=[1000, 1001, 1002])
+                   help="trial budget (env steps = ILC trials) of each training run, as "
+                   "the ladder's --budgets: training + one evaluation episode")  # fmt: skip
+    p.add_argument(
+        "--train-seeds",
+        type=int,
+        nargs="+",
+        default=[1000, 1001],
+        help="disjoint from compare/ladder's seeds 0, 1, ... (default 1000 1001)",
+    )
+    p.add_argument("--eval-seeds", type=int, nargs="+", default=[2000, 2001, 2002])
     p.add_argument("--sampler-seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
     add_env_arguments(p)
