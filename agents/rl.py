@@ -30,6 +30,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import torch
 import yaml
@@ -164,6 +165,10 @@ def torch_threads(n: int | None) -> Iterator[None]:
     if n is None:
         yield
         return
+    # numba's OpenMP threading layer sets the OpenMP thread count, which torch shares,
+    # when it starts its pool at the first parallel kernel call: start it now, so the
+    # count set below survives the env's first step
+    numba.get_num_threads()
     before = torch.get_num_threads()
     torch.set_num_threads(int(n))
     try:

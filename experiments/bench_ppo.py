@@ -26,6 +26,7 @@ import statistics
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 import torch
 from stable_baselines3 import PPO
@@ -82,6 +83,9 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args()
+    # numba's OpenMP layer resets the OpenMP thread count (shared with torch) when its
+    # pool starts: start it first, so the torch thread counts set below hold
+    numba.get_num_threads()
     default_threads = torch.get_num_threads()
     rows = []
     for threads in args.torch_threads:
