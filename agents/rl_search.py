@@ -202,6 +202,7 @@ def search(
         "ilc_trials_per_trial": trial_cost(n_timesteps, len(train_seeds), len(eval_seeds),
                                            cfg.horizon),
         "wall_time_this_call": time.perf_counter() - t0,
+        "wall_time_trials": float(sum(t.user_attrs.get("wall_time") or 0.0 for t in trials)),
         "trials": [{"number": t.number, "value": t.value, "params": t.params,
                     "ilc_trials": t.user_attrs["ilc_trials"],
                     "wall_time": t.user_attrs.get("wall_time")} for t in trials],
@@ -210,8 +211,9 @@ def search(
     header = (
         f"# {algo.upper()} on {cfg.env_id}, tuned by `ilc-gym rl-search` (rl-zoo3's spaces):\n"
         f"# best of {len(trials)} Optuna trials, mean eval return {best.value:.3f} on eval "
-        f"seeds {list(eval_seeds)}\n# after {n_timesteps} env steps on each of training seeds "
-        f"{list(train_seeds)}; the search spent {spent} ILC trials.\n"
+        f"seeds {list(eval_seeds)}\n# after a run of budget {n_timesteps} env steps (training + "
+        f"its evaluation episode) on each of\n# training seeds {list(train_seeds)}; the search "
+        f"spent {spent} ILC trials.\n"
         "# n_timesteps is capped by the tuner's trial budget, as in the default file.\n"
     )
     text = header + yaml.safe_dump({cfg.env_id: _plain(entry)}, sort_keys=False)
