@@ -445,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
         caps = {}
         for item in args.max_budget:
             name, _, n = item.partition("=")
-            if name not in ALL_METHODS or not n.isdigit() or int(n) < 1:
+            if name not in METHOD_CHOICES or not n.isdigit() or int(n) < 1:
                 p.error(f"--max-budget takes METHOD=N with a method id and N >= 1, got {item!r}")
             caps[name] = int(n)
     cfg = LadderConfig(
