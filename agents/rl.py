@@ -64,7 +64,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
 #: (None): with 1 thread its results differ in the last bits, and the committed PPO
 #: numbers were made with the default. The ``-tuned`` methods use 1 thread throughout,
 #: as their search did.
-DEFAULT_TORCH_THREADS: dict[str, int | None] = {"ppo": None, "sac": 1, "td3": 1}
+DEFAULT_TORCH_THREADS: dict[str, int | None] = {"ppo": 1, "sac": 1, "td3": 1}
 ACTION_MODES = ("absolute", "increment")
 
 
@@ -161,6 +161,12 @@ def torch_threads(n: int | None) -> Iterator[None]:
     on the digital task took 30-113 s with torch's default 2 threads against 4.5-10 s
     with 1, on the same 2 loaded cores, with the same result to the last bit (see
     ``experiments/results/rl_tuned_digital/README.md``).
+
+    Why PPO does too: its results depend on the thread count (PPO at 1,000 trials on the
+    digital task, seed 0, returned -13.28 with 1 thread and -14.23 with 2: its larger
+    minibatch reductions are split across threads), so with torch's default, the
+    machine's core count, the same seed would give other numbers on another machine.
+    One thread everywhere makes every RL result a function of its seed alone.
     """
     if n is None:
         yield

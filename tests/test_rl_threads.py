@@ -20,10 +20,10 @@ def test_torch_threads_is_scoped_and_none_leaves_torch_alone():
         assert torch.get_num_threads() == before
 
 
-def test_off_policy_agents_train_on_one_thread_ppo_keeps_torchs_default():
+def test_every_agent_trains_on_one_thread_whatever_the_machine():
     # PPO's bits change with the thread count, SAC's and TD3's do not (see agents/rl.py)
-    assert DEFAULT_TORCH_THREADS == {"ppo": None, "sac": 1, "td3": 1}
-    assert RLTuner("sac").torch_threads == 1 and RLTuner("ppo").torch_threads is None
-    assert RLTuner("ppo", torch_threads=1).torch_threads == 1
+    assert DEFAULT_TORCH_THREADS == {"ppo": 1, "sac": 1, "td3": 1}
+    assert RLTuner("sac").torch_threads == 1 and RLTuner("ppo").torch_threads == 1
+    assert RLTuner("ppo", torch_threads=None).torch_threads is None
     with pytest.raises(ValueError, match="torch_threads"):
         RLTuner("td3", torch_threads=0)
