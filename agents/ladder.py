@@ -280,8 +280,11 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
         ttt[m] = {"anytime_median": med, "anytime_reached": len(reached), "n_seeds": len(firsts),
                   "anytime_per_seed": firsts, "anytime_budget": own[-1],
                   "budget_aware": aware}  # fmt: skip
+    done = {job_key(r["method"], r["budget"], r["seed"]) for r in records}
+    missing = [job_key(*j) for j in cfg.jobs() if job_key(*j) not in done]
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
             "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
+            "n_jobs": len(cfg.jobs()), "missing_jobs": missing,
             "total_wall_time": float(sum(r["wall_time"] for r in records))}  # fmt: skip
 
 
@@ -294,7 +297,12 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
     det = [{k: v for k, v in r.items() if k != "wall_time"} for r in records]
     write_json_atomic(out / "ladder.json", {"summary": summary, "records": det})
     s = summary
-    lines = [
+    lines = []
+    if s.get("missing_jobs"):
+        lines += [f"**Partial: {s['n_jobs'] - len(s['missing_jobs'])} of {s['n_jobs']} runs "
+                  "finished** (the ladder is resumable: rerun its command to finish it). "
+                  f"Missing: {', '.join(s['missing_jobs'])}.", ""]  # fmt: skip
+    lines += [
         f"Best known return {s['best_known']:.3f} ({s['best_known_source']}); target = best "
         f"known - {s['margin']} = {s['target']:.3f}. Final returns scored by the referee; "
         "IQM and mean over seeds with 95 % stratified bootstrap intervals.",
@@ -416,6 +424,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rl-net-arch", type=int, nargs="+", default=None,
                    help="override the RL policies' hidden layers (e.g. for CI)")  # fmt: skip
     p.add_argument(
+        "--no-run",
+        action="store_true",
+        help="run nothing: write the tables from the runs finished so far (marked partial)",
+    )
+    p.add_argument(
         "--executor",
         default="local",
         choices=EXECUTORS,
@@ -459,10 +472,16 @@ def main(argv: list[str] | None = None) -> int:
     # may grow on a rerun, but results of another task are never mixed in
     prepare_out(args.out, {"command": "ladder", "env_kwargs": cfg.env_kwargs,
                            "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite)  # fmt: skip
-    (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
+    if not args.no_run and shard == (0, 1):  # the command that runs (or finishes) every job
+        (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
-    records = run_ladder(cfg, args.out, shard=shard, executor=args.executor,
-                         workers=args.workers, address=args.address)  # fmt: skip
+    if args.no_run:
+        store = JobStore(args.out / "jobs")
+        keys = [job_key(*j) for j in cfg.jobs()]
+        records = [store.load(k) for k in keys if store.done(k)]
+    else:
+        records = run_ladder(cfg, args.out, shard=shard, executor=args.executor,
+                             workers=args.workers, address=args.address)  # fmt: skip
     if shard[1] > 1:
         print(
             f"shard {args.shard}: {len(records)} jobs done in {time.perf_counter() - t0:.1f} s;"

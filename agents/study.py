@@ -44,6 +44,9 @@ class Part:
     """file (relative to the folder) whose presence means the part is finished"""
     what: str
     """one line for the listing"""
+    page: str | None = None
+    """markdown file (relative to the folder) the index shows; default: the done file's
+    ``.md`` twin, or the ladder tables for a ladder"""
 
 
 _LADDER_NOTE = "every method at 200/1,000/5,000/20,000 trials, 10 seeds up to 1,000, 5 above"
@@ -72,6 +75,61 @@ PARTS: dict[str, Part] = {
         (("ladder", "--executor", "process", "--workers", "2", "--out", "{out}"),),
         "ladder.json",
         f"budget ladder on TT3000ILC-v0: {_LADDER_NOTE}",
+    ),
+    "rl-search": Part(
+        "rl_search_digital",
+        tuple(
+            (
+                "rl-search",
+                "--algo",
+                algo,
+                "--n-trials",
+                n,
+                "--n-timesteps",
+                "2000",
+                "--train-seeds",
+                "1000",
+                "1001",
+                "--eval-seeds",
+                "2000",
+                "2001",
+                "--preset",
+                "digital",
+                "--out",
+                "{out}/" + algo,
+            )
+            for algo, n in (("ppo", "16"), ("sac", "8"), ("td3", "8"))
+        ),
+        "td3/search.json",
+        "Optuna search of PPO/SAC/TD3 hyperparameters on TT3000DigitalILC-v0 (rl-zoo3's "
+        "spaces; training seeds 1000-1001, evaluation seeds 2000-2001)",
+        page="README.md",
+    ),
+    "rl-tuned": Part(
+        "rl_tuned_digital",
+        (
+            (
+                "ladder",
+                "--preset",
+                "digital",
+                "--methods",
+                "ppo",
+                "ppo-tuned",
+                "sac",
+                "sac-tuned",
+                "td3",
+                "td3-tuned",
+                "--budgets",
+                "1000",
+                "--seeds",
+                "5",
+                "--out",
+                "{out}",
+            ),
+        ),
+        "ladder.json",
+        "default against tuned RL hyperparameters, 1,000 trials, seeds 0-4 (disjoint from "
+        "the search's)",
     ),
     "headroom": Part(
         "headroom_digital",
@@ -173,10 +231,10 @@ def index(root: Path) -> str:
         if not (folder / part.done_file).is_file():
             continue
         lines += [f"## `{name}`: {part.what}", ""]
-        if part.done_file == "ladder.json":
+        if part.page is None and part.done_file == "ladder.json":
             lines += _ladder_section(name, folder)
         else:
-            md = folder / part.done_file.replace(".json", ".md")
+            md = folder / (part.page or part.done_file.replace(".json", ".md"))
             if md.is_file():
                 lines += [md.read_text().rstrip(), ""]
             lines += [f"![{name}]({folder.name}/{p.name})" for p in sorted(folder.glob("*.png"))]

@@ -162,3 +162,19 @@ def test_the_cli_refuses_to_mix_another_tasks_results_into_its_out(tmp_path, cap
     assert "--out" in capsys.readouterr().err
     assert main([*base, "--env-kwargs", json.dumps(other), "--overwrite"]) == 0
     assert (tmp_path / "l" / "ladder.json").read_text() != first
+
+
+def test_no_run_writes_partial_tables_that_name_the_missing_runs(tmp_path):
+    from ilc_gym.cli import main
+
+    out = tmp_path / "l"
+    argv = ["ladder", "--methods", "grid", "--budgets", "20", "--seeds", "2", "--out", str(out),
+            "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+    assert main([*argv, "--shard", "0/2"]) == 0  # one of the two runs
+    assert main([*argv, "--no-run"]) == 0
+    assert len(list((out / "jobs").glob("*.json"))) == 1  # nothing more was run
+    text = (out / "ladder.md").read_text()
+    assert "**Partial: 1 of 2 runs finished**" in text and "grid__b20__s1" in text
+    assert json.loads((out / "ladder.json").read_text())["summary"]["missing_jobs"] == [
+        "grid__b20__s1"
+    ]
