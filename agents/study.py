@@ -220,7 +220,7 @@ def index(root: Path) -> str:
     ]
     for name, part in PARTS.items():
         folder = root / part.folder
-        cmds = "<br>".join(f"`ilc-gym {shlex.join(a)}`" for a in _argv(part, Path(root.name)))
+        cmds = "<br>".join(f"`ilc-gym {shlex.join(a)}`" for a in _argv(part, root))
         wall = _wall(folder)
         state = "finished" if (folder / part.done_file).is_file() else "not finished"
         w = f"{wall / 60:.0f} min" if wall is not None else "-"
