@@ -342,6 +342,9 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
     top = s["budgets"][-1]
     grid = np.unique(np.geomspace(1, top, 200).astype(int))
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    colors = list(plt.cm.tab20.colors[::2]) + list(plt.cm.tab20.colors[1::2])  # 20 distinct
+    ax.set_prop_cycle(color=colors)
+    ax2.set_prop_cycle(color=colors)
     for m in cfg.methods:
         curves = []
         own = cfg.budgets_of(m)[-1]  # a capped method's curve ends at its own largest budget
