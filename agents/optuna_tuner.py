@@ -26,8 +26,12 @@ work:
   simulated again) and only the rest of the budget is run. Every trial that was
   charged counts: finished ones, and trials left RUNNING by a killed process, which
   are marked FAIL and re-run with the same parameters, within the same budget
-  (``budget // horizon`` Optuna trials in all, across every interruption); a trial
-  stopped by Ctrl-C is marked FAIL by Optuna itself and counts as charged too;
+  (``budget // horizon`` Optuna trials in all, across every interruption);
+- Ctrl-C is deferred while Optuna runs: the trial under way finishes and is stored,
+  the study stops, the lock is released, and then ``KeyboardInterrupt`` is raised.
+  An interrupt that landed inside Optuna's storage layer could leave it half-written
+  (SQLAlchemy logs a traceback when it is interrupted while resetting a connection).
+  A second Ctrl-C interrupts at once;
 - one process at a time runs a study: a lock (a marker study ``<name>:lock`` whose
   creation is atomic in the database) makes a second process refuse with
   :class:`StudyBusy`, naming the owner. A lock left by a dead process on this host
@@ -45,8 +49,12 @@ import hashlib
 import json
 import logging
 import os
+import signal
 import socket
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -254,18 +262,29 @@ class OptunaTuner:
                 return entry["score"]
 
             n_left = max(0, n_opt - n_charged)
+            interrupted = False
             if n_left:
-                # ERROR: a Ctrl-C inside a trial is reported by the CLI in one line, not by
-                # Optuna's trial-failure warning with its traceback (the trial stays FAIL,
-                # charged, and the study resumes after it)
+                # ERROR: a second Ctrl-C inside a trial is reported by the CLI in one line,
+                # not by Optuna's trial-failure warning with its traceback (the trial stays
+                # FAIL, charged, and the study resumes after it)
                 logging.getLogger("optuna").setLevel(logging.ERROR)
                 try:
-                    study.optimize(objective, n_trials=n_left)
+                    with _deferred_sigint() as pending:
+
+                        def stop_if_interrupted(study: optuna.Study, _t: Any) -> None:
+                            if pending.is_set():
+                                study.stop()
+
+                        study.optimize(objective, n_trials=n_left,
+                                       callbacks=[stop_if_interrupted])  # fmt: skip
+                        interrupted = pending.is_set()
                 finally:
                     logging.getLogger("optuna").setLevel(logging.WARNING)
         finally:
             if lock is not None:
                 lock.release()
+        if interrupted:
+            raise KeyboardInterrupt
         return benv.result(
             self.name, time.perf_counter() - t0,
             extra={"storage": url, "study_name": name, "n_optuna_trials": n_opt},
@@ -297,3 +316,34 @@ class OptunaTuner:
                 benv.charge_lost()  # charged when it ran; nothing to replay
                 n += 1
         return n
+
+
+@contextmanager
+def _deferred_sigint() -> Iterator[threading.Event]:
+    """Within the block, a first SIGINT only sets the yielded event; a second one raises.
+
+    Off the main thread (where Python cannot install handlers), or where SIGINT is
+    ignored (a pool worker of :mod:`agents.jobs`, whose parent handles Ctrl-C), the
+    event never fires and SIGINT keeps its current behaviour.
+    """
+    pending = threading.Event()
+    previous = signal.getsignal(signal.SIGINT) if _on_main_thread() else signal.SIG_IGN
+    if previous == signal.SIG_IGN:
+        yield pending
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if pending.is_set():
+            signal.signal(signal.SIGINT, previous)
+            raise KeyboardInterrupt
+        pending.set()
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield pending
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _on_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()

@@ -270,3 +270,39 @@ def test_an_interrupted_tune_stops_in_one_line_and_resumes_within_its_budget(tmp
     after = _trials(db)
     assert after.get("COMPLETE", 0) + after.get("FAIL", 0) == 30
     assert json.loads((out / "optuna-tpe__seed1.json").read_text())["trials_spent"] == 300
+
+
+def test_ctrl_c_inside_optuna_finishes_the_trial_then_stops_and_a_second_one_aborts(
+    tmp_path, monkeypatch
+):
+    """The first SIGINT is deferred to the end of the trial under way (so it never lands
+    inside Optuna's storage calls); the lock is released; a second SIGINT raises at once."""
+    from agents.budget import BudgetedEnv
+    from agents.optuna_tuner import _deferred_sigint
+
+    real = BudgetedEnv.evaluate
+    calls = []
+
+    def evaluate(self, gains):
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C during trial 2's simulation
+        return real(self, gains)
+
+    monkeypatch.setattr(BudgetedEnv, "evaluate", evaluate)
+    with pytest.raises(KeyboardInterrupt):
+        OptunaTuner("tpe", out_dir=tmp_path).tune(100, 0, ENV)
+    assert len(calls) == 3  # the trial under way ran to its end; no trial after it
+    assert _trials(tmp_path / "optuna.db") == {"COMPLETE": 3}
+    with sqlite3.connect(tmp_path / "optuna.db") as con:  # lock released
+        assert not con.execute("SELECT * FROM studies WHERE study_name LIKE '%:lock'").fetchall()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    monkeypatch.setattr(BudgetedEnv, "evaluate", real)
+    assert OptunaTuner("tpe", out_dir=tmp_path).tune(100, 0, ENV).trials_spent == 100
+
+    with pytest.raises(KeyboardInterrupt), _deferred_sigint() as pending:
+        os.kill(os.getpid(), signal.SIGINT)
+        assert pending.is_set()
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)  # not reached: the second one raises
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
