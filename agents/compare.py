@@ -56,7 +56,14 @@ from tqdm import tqdm
 from agents.base import TuningResult
 from agents.cli import RL_METHODS, add_env_arguments, check_budget, env_kwargs_from_args
 from agents.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
-from agents.jobs import EXECUTORS, atomic_write_text, check_out_dir, prepare_out, run_jobs
+from agents.jobs import (
+    EXECUTORS,
+    atomic_write_text,
+    check_out_dir,
+    check_tuned_result,
+    prepare_out,
+    run_jobs,
+)
 from ilc_gym.cli_common import Parser, UsageError, guarded
 
 __all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
@@ -144,7 +151,14 @@ def run_comparison(
     (out / "jobs").mkdir(parents=True, exist_ok=True)
     (out / "optuna").mkdir(exist_ok=True)
     specs = job_specs(methods, seeds, budget, out, env_kwargs, rl_overrides)
-    todo = [s for s in specs if not _job_file(out, s["method"], s["seed"]).is_file()]
+    todo = []
+    for s in specs:
+        f = _job_file(out, s["method"], s["seed"])
+        if not f.is_file():
+            todo.append(s)
+        elif s["method"].removesuffix("-inc").endswith("-tuned"):
+            sha = json.loads(f.read_text())["result"].get("extra", {}).get("hyperparams_sha256")
+            check_tuned_result(s["method"], sha, f"job {f.stem}")
     for spec in todo:
         _clear_partial(out, spec)
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="compare", unit="run",

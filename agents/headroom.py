@@ -19,9 +19,11 @@ by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1
    theta are fitted on ``n_rule_pool`` training robots (seeds ``RULE_SEED + j``) only;
 4. **tuners from scratch** on each held-out draw with ``tuner_budget`` trials
    (:func:`agents.cli.run_tuner`, env kwargs selecting the draw), and **meta-trained
-   PPO**: :class:`agents.rl.RLTuner` trained on ``robot_family="train"`` for
-   ``ppo_timesteps`` steps, then deployed on every held-out draw with no further tuning
-   (its deterministic policy chooses each trial's gains from the observations).
+   RL** (``meta_methods``, default PPO): each agent trained on ``robot_family="train"``
+   for ``ppo_timesteps`` steps (:func:`agents.cli.make_tuner`, so ``ppo-tuned`` etc. use
+   the hyperparameters that ``ilc-gym rl-search`` found on training robots), then
+   deployed on every held-out draw with no further tuning (its deterministic policy
+   chooses each trial's gains from the observations). Row ``<method>-meta``.
 
 Every method is then scored on the same ``eval_seeds`` episodes per draw (seeds
 ``EVAL_SEED + j``: common encoder offsets and noise, disjoint from every search seed),
@@ -105,7 +107,11 @@ class HeadroomConfig:
     tuner_seed: int = 0
     """seed of the tuner runs and of PPO"""
     ppo_timesteps: int = 16_384
-    """PPO training steps (ILC trials) on training robots; 0: no PPO"""
+    """training steps (ILC trials) of every meta-trained RL agent on training robots (named
+    for the first one, PPO); 0: no meta-trained RL"""
+    meta_methods: tuple[str, ...] = ("ppo",)
+    """RL methods (:data:`agents.cli.RL_METHODS`) meta-trained on training robots; more
+    may be added on a rerun (the pieces already run are kept)"""
     horizon: int = field(default=40, init=False)
     """trials per episode (the env's default budget)"""
 
@@ -302,14 +308,43 @@ def tuner_piece(cfg: HeadroomConfig, method: str, i: int) -> dict[str, Any]:
             "wall_time": res.wall_time}  # fmt: skip
 
 
-def ppo_piece(cfg: HeadroomConfig, out: Path) -> dict[str, Any]:
-    """PPO meta-trained on training robots (``robot_family="train"``); model saved."""
-    from agents.rl import RLTuner
+def _meta_dir(method: str) -> str:
+    """Model folder of a meta-trained method under ``--out`` (PPO's predates the others)."""
+    return "ppo" if method == "ppo" else f"meta/{method}"
 
-    tuner = RLTuner("ppo", out_dir=out / "ppo")
+
+def _meta_key(method: str) -> str:
+    return "ppo" if method == "ppo" else f"meta__{method}"
+
+
+def meta_piece(cfg: HeadroomConfig, out: Path, method: str = "ppo") -> dict[str, Any]:
+    """RL ``method`` meta-trained on training robots (``robot_family="train"``); model saved."""
+    from agents.cli import make_tuner
+
+    tuner = make_tuner(method, out_dir=out / _meta_dir(method))
     res = tuner.tune(cfg.ppo_timesteps + cfg.horizon, cfg.tuner_seed, cfg.env_kwargs("train"))
-    return {"model_path": "ppo/model.zip", "train_steps": res.extra["train_steps"],
+    return {"model_path": f"{_meta_dir(method)}/model.zip", "train_steps": res.extra["train_steps"],
             "wall_time": res.wall_time}  # fmt: skip
+
+
+def ppo_piece(cfg: HeadroomConfig, out: Path) -> dict[str, Any]:
+    """PPO meta-trained on training robots: :func:`meta_piece` of ``"ppo"``."""
+    return meta_piece(cfg, out, "ppo")
+
+
+def _policy_returns(cfg: HeadroomConfig, i: int, policy: Any) -> list[float]:
+    """A trained policy's returns on draw ``i``'s evaluation episodes."""
+    seeds = [EVAL_SEED + j for j in range(cfg.eval_seeds)]
+    cfg_e = EnvConfig.from_env_kwargs(cfg.env_kwargs("heldout", i))
+    bound = task_constants(cfg_e)[2]
+    venv = make_vec(cfg_e, len(seeds))
+    try:
+        ep = play(venv, seeds, cfg.horizon,
+                  lambda _l, obs: np.asarray(policy.predict(obs, deterministic=True)[0],
+                                             np.float32), bound)  # fmt: skip
+    finally:
+        venv.close()
+    return ep.returns.tolist()
 
 
 def eval_piece(
@@ -334,16 +369,7 @@ def eval_piece(
         ret[name] = rule_returns(kw, robust, np.array(r["soft_gains"]), frac, theta,
                                  np.array(ret["robust"]), seeds, cfg.horizon).tolist()  # fmt: skip
     if policy is not None:
-        cfg_e = EnvConfig.from_env_kwargs(kw)
-        bound = task_constants(cfg_e)[2]
-        venv = make_vec(cfg_e, len(seeds))
-        try:
-            ep_p = play(venv, seeds, cfg.horizon,
-                        lambda _l, obs: np.asarray(policy.predict(obs, deterministic=True)[0],
-                                                   np.float32), bound)  # fmt: skip
-        finally:
-            venv.close()
-        ret["ppo-meta"] = ep_p.returns.tolist()
+        ret["ppo-meta"] = _policy_returns(cfg, i, policy)
     d = family.heldout_draw(i)
     u_max = np.asarray(family.DEFAULT_FAMILY.torque_limits)
     return {
@@ -358,7 +384,9 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
     """Run (or resume) every piece under ``out/jobs``; return the per-draw evaluations."""
     store = JobStore(out / "jobs")
     t_start = time.perf_counter()
-    n_pieces = 2 + cfg.n_heldout * (2 + len(cfg.tuners)) + (cfg.ppo_timesteps > 0)
+    metas = list(cfg.meta_methods) if cfg.ppo_timesteps > 0 else []
+    n_pieces = 2 + cfg.n_heldout * (2 + len(cfg.tuners)) + len(metas)
+    n_pieces += cfg.n_heldout * len([m for m in metas if m != "ppo"])
     done = [0]
 
     def piece(key: str, job: Any) -> Any:
@@ -380,15 +408,14 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
     rules = piece("rule", lambda: rule_piece(cfg, robust))
     softs = [np.array(rules[k]["soft_gains"]) for k in ("one_line", "fitted")]
     policies: dict[str, Any] = {}
-    if cfg.ppo_timesteps > 0:
-        ppo = piece("ppo", lambda: ppo_piece(cfg, out))
+    trained = {m: piece(_meta_key(m), lambda m=m: meta_piece(cfg, out, m)) for m in metas}
 
-    def policy() -> Any | None:  # loaded only when an evaluation still needs it
-        if cfg.ppo_timesteps > 0 and "ppo" not in policies:
+    def policy(m: str = "ppo") -> Any | None:  # loaded only when an evaluation needs it
+        if m in trained and m not in policies:
             from agents.rl import load_model
 
-            policies["ppo"] = load_model(out / ppo["model_path"], "ppo")
-        return policies.get("ppo")
+            policies[m] = load_model(out / trained[m]["model_path"], m.removesuffix("-tuned"))
+        return policies.get(m)
 
     evals = []
     for i in range(cfg.n_heldout):
@@ -399,9 +426,16 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
         for m in cfg.tuners:
             r = piece(f"tune__{m}__d{i}", lambda m=m, i=i: tuner_piece(cfg, m, i))
             gains[m] = np.array(r["gains"])
-        evals.append(
-            piece(f"eval__d{i}", lambda i=i, g=gains: eval_piece(cfg, i, g, rules, policy()))
-        )
+        ev = piece(f"eval__d{i}", lambda i=i, g=gains: eval_piece(cfg, i, g, rules, policy()))
+        for m in metas:
+            if m != "ppo":  # PPO's returns are in eval__d{i} (it came first)
+
+                def returns(m: str = m, i: int = i) -> dict[str, Any]:
+                    return {"returns": _policy_returns(cfg, i, policy(m))}
+
+                r = piece(f"meta_eval__{m}__d{i}", returns)
+                ev = {**ev, "returns": {**ev["returns"], f"{m}-meta": r["returns"]}}
+        evals.append(ev)
     return evals
 
 
@@ -420,6 +454,13 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
                        help=f"(default {getattr(d, name)})")  # fmt: skip
     p.add_argument("--tuners", nargs="*", default=list(d.tuners), choices=[*TUNERS, "optuna-gp"])
+    from agents.cli import RL_METHODS
+
+    p.add_argument(
+        "--meta-methods", nargs="*", default=list(d.meta_methods), choices=RL_METHODS,
+        help="RL agents meta-trained on training robots for --ppo-timesteps steps and "
+        "deployed on the held-out draws (default: ppo); a rerun may add more",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/headroom"))
     p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
     args = p.parse_args(argv)
@@ -439,9 +480,13 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--popsize must be >= 2; --ppo-timesteps and --tuner-seed >= 0")
     if args.tuners and args.tuner_budget < 40:
         p.error("--tuner-budget must be >= 40 (one episode)")
-    cfg = HeadroomConfig(env_id=args.env_id, tuners=tuple(args.tuners), **ints)
+    cfg = HeadroomConfig(env_id=args.env_id, tuners=tuple(args.tuners),
+                         meta_methods=tuple(dict.fromkeys(args.meta_methods)), **ints)  # fmt: skip
     out = check_out_dir(args.out)
-    prepare_out(out, {"command": "headroom", **asdict(cfg)}, overwrite=args.overwrite)
+    # meta_methods may grow on a rerun (each one's pieces are its own); the rest defines
+    # every number, so another value is another study
+    manifest = {k: v for k, v in asdict(cfg).items() if k != "meta_methods"}
+    prepare_out(out, {"command": "headroom", **manifest}, overwrite=args.overwrite)
     (out / "command.txt").write_text("ilc-gym headroom " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     evals = run_study(cfg, out)

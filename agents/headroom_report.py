@@ -106,9 +106,10 @@ def _markdown(s: dict[str, Any], cfg: Any, wall: tuple[float, float], oracles: l
         f"(popsize {cfg.popsize}, {cfg.robust_generations} generations) on {cfg.n_train} training "
         f"robots; oracles: CMA-ES (popsize {cfg.popsize}, {cfg.oracle_generations} generations, "
         f"{cfg.oracle_seeds} search seed(s)) per draw, started at the best of the robust, "
-        f"nominal and rule gains; PPO: {cfg.ppo_timesteps} training "
-        f"steps on training robots. Wall time: {wall[0]:.0f} s (the sum over the pieces in "
-        f"jobs/, each timed when it ran; this last sitting: {wall[1]:.0f} s).", "",
+        f"nominal and rule gains; meta-trained RL ({', '.join(cfg.meta_methods)}): "
+        f"{cfg.ppo_timesteps} training steps each on training robots. Wall time: "
+        f"{wall[0]:.0f} s (the sum over the pieces in jobs/, each timed when it ran; this "
+        f"last sitting: {wall[1]:.0f} s).", "",
         "## Headroom = oracle - robust (return units; bootstrap over draws)", "",
         "| draws | n | IQM [95 % CI] | mean [95 % CI] | mean / abs(oracle return) |",
         "|---|---|---|---|---|",

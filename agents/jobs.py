@@ -19,12 +19,14 @@ Used by ``ilc-gym compare`` and ``ilc-gym tune``:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
 import signal
 import tempfile
 from collections.abc import Callable, Iterable
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +104,32 @@ def prepare_out(out: Path, config: dict[str, Any], *, overwrite: bool) -> bool:
     if not resume:
         atomic_write_text(manifest, text)
     return resume
+
+
+def tuned_hyperparams_sha256(algo: str) -> str:
+    """SHA-256 of ``agents/hyperparams/tuned/<algo>.yml``: what a ``<algo>-tuned`` run used."""
+    data = resources.files("agents").joinpath("hyperparams", "tuned", f"{algo}.yml").read_bytes()
+    return hashlib.sha256(data).hexdigest()
+
+
+def check_tuned_result(method: str, sha256: str | None, what: str) -> None:
+    """Refuse a stored result of a ``-tuned`` RL method made with other hyperparameters.
+
+    A resume would otherwise mix runs made with an older ``agents/hyperparams/tuned``
+    file (from before a new ``ilc-gym rl-search``) into tables labelled with the new
+    one. Other methods pass.
+    """
+    base = method.removesuffix("-inc")
+    if not base.endswith("-tuned"):
+        return
+    algo = base.removesuffix("-tuned")
+    if sha256 != tuned_hyperparams_sha256(algo):
+        raise UsageError(
+            "--out",
+            f"{what} ({method}) was run with other hyperparameters than "
+            f"agents/hyperparams/tuned/{algo}.yml now holds; choose another --out, or pass "
+            "--overwrite to run it again",
+        )
 
 
 # -- jobs ---------------------------------------------------------------------------------

@@ -167,6 +167,9 @@ def run_job(
         "peak_e_max": ev["peak_e_max"], "monotone_tol": ev["monotone_tol"],
         "gains": (g[-1] if g.ndim == 2 else g).tolist(), "curve": _curve(res.log),
         "wall_time": time.perf_counter() - t0,
+        # a -tuned method's hyperparameter file (checked on resume; others: no key)
+        **({"hyperparams_sha256": res.extra["hyperparams_sha256"]}
+           if "hyperparams_sha256" in res.extra else {}),
     }  # fmt: skip
 
 
@@ -195,7 +198,7 @@ def run_ladder(
     depend on where its job ran. ``shard=(k, n)`` keeps only every n-th job from the
     k-th on, so that n independent processes can share one ``out``.
     """
-    from agents.jobs import run_jobs
+    from agents.jobs import check_tuned_result, run_jobs
 
     k, n = shard
     if not (isinstance(k, int) and isinstance(n, int) and 0 <= k < n):
@@ -204,9 +207,10 @@ def run_ladder(
     jobs = cfg.jobs()
     mine = [(i, job_key(m, b, s), (m, b, s)) for i, (m, b, s) in enumerate(jobs) if i % n == k]
     records: dict[str, dict[str, Any]] = {}
-    for i, key, _ in mine:
+    for i, key, (m, _, _) in mine:
         if store.done(key):
             records[key] = store.load(key)
+            check_tuned_result(m, records[key].get("hyperparams_sha256"), f"job {key}")
             if progress:
                 print(f"[{i + 1}/{len(jobs)}] {key}: done before, skipped", file=sys.stderr)
     todo = [{"method": m, "budget": b, "seed": s, "env_kwargs": cfg.env_kwargs,

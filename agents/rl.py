@@ -312,7 +312,10 @@ class RLTuner:
             "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
         }
         if self.tuned:  # only then: the default methods' results stay byte for byte
+            from agents.jobs import tuned_hyperparams_sha256
+
             extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
+            extra["hyperparams_sha256"] = tuned_hyperparams_sha256(self.algo)
         if self.out_dir is not None:
             model.save(self.out_dir / "model.zip")
             extra["model_path"] = str(self.out_dir / "model.zip")

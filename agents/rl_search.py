@@ -1,7 +1,8 @@
 """``ilc-gym rl-search``: Optuna over PPO, SAC and TD3 hyperparameters, rl-zoo3's way.
 
 rl-zoo3 (``rl_zoo3/hyperparams_opt.py``) tunes every agent before it reports a number;
-this copies its idea without depending on it (rl-zoo3 pins ``gymnasium<1.3``). Each
+this copies its idea without depending on it (rl-zoo3 brings its own training scripts,
+plots and pins; the benchmark's budget accounting lives in :class:`agents.rl.RLTuner`). Each
 Optuna trial samples hyperparameters from rl-zoo3's spaces (:func:`sample_params`),
 trains the agent from scratch with the benchmark's own tuner
 (:class:`agents.rl.RLTuner`) with a trial budget of ``--n-timesteps`` env steps (the
@@ -9,8 +10,9 @@ budget a tuner gets in ``compare``/``ladder``: training plus its one evaluation
 episode) on each **training seed**, and scores the trained policy by its mean
 deterministic episode return on separate **evaluation seeds** (the referee,
 :func:`agents.evaluate.evaluate`). With the robot family wired into the envs,
-``--env-kwargs`` selects training robots the same way; held-out robots are never used
-here (until then the search runs on the nominal task's seeds alone).
+``--env-kwargs '{"robot_family": "train"}'`` searches on the family's training robots
+(a new training robot per episode, drawn from the episode's seed); held-out robots are
+never used here.
 
 Differences from rl-zoo3, and why:
 
@@ -40,7 +42,9 @@ Writes to ``--out``: ``<algo>.yml`` (the best trial's hyperparameters in the for
 ``agents/hyperparams/*.yml``: one entry per env id, loadable with
 ``agents.rl.load_hyperparams(algo, env_id, path)``), ``search.json`` (every trial),
 ``optuna.db`` (the study; a rerun with the same ``--out`` resumes it up to
-``--n-trials``) and ``command.txt``.
+``--n-trials``), ``command.txt`` and ``command.json`` (the search's settings: another
+search is refused in this ``--out`` unless ``--overwrite``). The files are written
+atomically; nothing is copied to ``agents/hyperparams/tuned/`` (that is a commit).
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ import numpy as np
 import yaml
 
 from agents.base import EnvConfig
+from agents.jobs import atomic_write_text, prepare_out
 
 __all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
 
@@ -207,17 +212,21 @@ def search(
                     "ilc_trials": t.user_attrs["ilc_trials"],
                     "wall_time": t.user_attrs.get("wall_time")} for t in trials],
     }  # fmt: skip
-    (out / "search.json").write_text(json.dumps(summary, indent=1))
+    task = {k: v for k, v in env_kwargs.items() if k != "env_id"}
+    if task:
+        summary["env_kwargs"] = task
+    atomic_write_text(out / "search.json", json.dumps(summary, indent=1))
     header = (
         f"# {algo.upper()} on {cfg.env_id}, tuned by `ilc-gym rl-search` (rl-zoo3's spaces):\n"
         f"# best of {len(trials)} Optuna trials, mean eval return {best.value:.3f} on eval "
         f"seeds {list(eval_seeds)}\n# after a run of budget {n_timesteps} env steps (training + "
         f"its evaluation episode) on each of\n# training seeds {list(train_seeds)}; the search "
         f"spent {spent} ILC trials.\n"
-        "# n_timesteps is capped by the tuner's trial budget, as in the default file.\n"
+        + (f"# env kwargs of the search: {json.dumps(task, sort_keys=True)}\n" if task else "")
+        + "# n_timesteps is capped by the tuner's trial budget, as in the default file.\n"
     )
     text = header + yaml.safe_dump({cfg.env_id: _plain(entry)}, sort_keys=False)
-    (out / f"{algo}.yml").write_text(text)
+    atomic_write_text(out / f"{algo}.yml", text)
     return summary
 
 
@@ -248,18 +257,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-seeds", type=int, nargs="+", default=[2000, 2001, 2002])
     p.add_argument("--sampler-seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--overwrite", action="store_true", help="clear --out of another search")
     add_env_arguments(p)
     args = p.parse_args(argv)
     if args.n_trials < 1 or args.n_timesteps < 1:
         p.error("--n-trials and --n-timesteps must be >= 1")
     if set(args.train_seeds) & set(args.eval_seeds):
         p.error("--train-seeds and --eval-seeds must be disjoint")
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "command.txt").write_text("ilc-gym rl-search " + shlex.join(argv) + "\n")
+    env_kwargs = env_kwargs_from_args(p, args)
+    # one search per --out: its Optuna study resumes only with the same settings
+    # (--n-trials may grow); another search there is refused unless --overwrite
+    config = {"command": "rl-search", "algo": args.algo, "n_timesteps": args.n_timesteps,
+              "train_seeds": args.train_seeds, "eval_seeds": args.eval_seeds,
+              "sampler_seed": args.sampler_seed, "env_kwargs": env_kwargs}  # fmt: skip
+    prepare_out(args.out, config, overwrite=args.overwrite)
+    atomic_write_text(args.out / "command.txt", "ilc-gym rl-search " + shlex.join(argv) + "\n")
     s = search(args.algo, n_trials=args.n_trials, n_timesteps=args.n_timesteps,
                train_seeds=args.train_seeds, eval_seeds=args.eval_seeds, out=args.out,
-               env_kwargs=env_kwargs_from_args(p, args),
-               sampler_seed=args.sampler_seed)  # fmt: skip
+               env_kwargs=env_kwargs, sampler_seed=args.sampler_seed)  # fmt: skip
     print(f"{args.algo}: best mean eval return {s['best_value']:.3f} (trial {s['best_trial']} "
           f"of {s['n_trials']}), {s['ilc_trials_spent']} ILC trials spent -> "
           f"{args.out / (args.algo + '.yml')}")  # fmt: skip

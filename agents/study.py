@@ -49,6 +49,34 @@ class Part:
     ``.md`` twin, or the ladder tables for a ladder"""
 
 
+def _rl_search_commands(env_kwargs: str | None = None) -> tuple[tuple[str, ...], ...]:
+    """``rl-search`` of PPO (16 Optuna trials), SAC and TD3 (8 each), 2,000-trial runs."""
+    extra = () if env_kwargs is None else ("--env-kwargs", env_kwargs)
+    return tuple(
+        (
+            "rl-search",
+            "--algo",
+            algo,
+            "--n-trials",
+            n,
+            "--n-timesteps",
+            "2000",
+            "--train-seeds",
+            "1000",
+            "1001",
+            "--eval-seeds",
+            "2000",
+            "2001",
+            "--preset",
+            "digital",
+            *extra,
+            "--out",
+            "{out}/" + algo,
+        )
+        for algo, n in (("ppo", "16"), ("sac", "8"), ("td3", "8"))
+    )
+
+
 _LADDER_NOTE = "every method at 200/1,000/5,000/20,000 trials, 10 seeds up to 1,000, 5 above"
 
 PARTS: dict[str, Part] = {
@@ -78,31 +106,18 @@ PARTS: dict[str, Part] = {
     ),
     "rl-search": Part(
         "rl_search_digital",
-        tuple(
-            (
-                "rl-search",
-                "--algo",
-                algo,
-                "--n-trials",
-                n,
-                "--n-timesteps",
-                "2000",
-                "--train-seeds",
-                "1000",
-                "1001",
-                "--eval-seeds",
-                "2000",
-                "2001",
-                "--preset",
-                "digital",
-                "--out",
-                "{out}/" + algo,
-            )
-            for algo, n in (("ppo", "16"), ("sac", "8"), ("td3", "8"))
-        ),
+        _rl_search_commands(),
         "td3/search.json",
-        "Optuna search of PPO/SAC/TD3 hyperparameters on TT3000DigitalILC-v0 (rl-zoo3's "
-        "spaces; training seeds 1000-1001, evaluation seeds 2000-2001)",
+        "Optuna search of PPO/SAC/TD3 hyperparameters on TT3000DigitalILC-v0, nominal robot "
+        "(rl-zoo3's spaces; training seeds 1000-1001, evaluation seeds 2000-2001)",
+        page="README.md",
+    ),
+    "rl-search-family": Part(
+        "rl_search_family",
+        _rl_search_commands('{"robot_family": "train"}'),
+        "td3/search.json",
+        "the same search on the robot family's training robots (a training robot per "
+        "episode; held-out draws never used): its YAMLs are agents/hyperparams/tuned/",
         page="README.md",
     ),
     "rl-tuned": Part(

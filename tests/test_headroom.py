@@ -94,3 +94,28 @@ def test_bad_sizes_are_refused(tmp_path):
         main(["--n-heldout", "0", "--out", str(tmp_path / "x")])
     with pytest.raises(SystemExit):
         main(["--eval-seeds", "0", "--out", str(tmp_path / "x")])
+
+
+def test_meta_methods_can_be_added_on_a_rerun_and_keep_every_earlier_number(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setattr(headroom, "SOFT_FACTORS", ((0.25, 0.25, 0.25, 0.25),))
+    out = tmp_path / "hr"
+    base = [*TINY[:-1], "48"]
+    assert base[-3:] == ["grid", "--ppo-timesteps", "48"]
+    assert main([*base, "--out", str(out)]) == 0
+    first = json.loads((out / "headroom.json").read_text())["summary"]
+    assert first["methods"][-1] == "ppo-meta"
+    capsys.readouterr()
+    assert main([*base, "--meta-methods", "ppo", "td3-tuned", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "[" in err and "meta__td3-tuned (" in err and "meta_eval__td3-tuned__d1 (" in err
+    assert err.count("done before, skipped") == 2 + 1 + 2 * 3  # robust, rule, ppo, per draw
+    second = json.loads((out / "headroom.json").read_text())["summary"]
+    assert second["methods"] == [*first["methods"], "td3-tuned-meta"]
+    for m in first["methods"]:  # earlier rows unchanged, bit for bit
+        assert second["table"][m] == first["table"][m], m
+    job = json.loads((out / "jobs" / "meta__td3-tuned.json").read_text())
+    assert job["model_path"] == "meta/td3-tuned/model.zip" and job["train_steps"] <= 48
+    assert (out / job["model_path"]).is_file()
+    assert "meta-trained RL (ppo, td3-tuned)" in (out / "headroom.md").read_text()

@@ -70,3 +70,22 @@ def test_refused_combinations_are_pruned_not_fatal(tmp_path, monkeypatch):
                               storage=f"sqlite:///{tmp_path / 'optuna.db'}")  # fmt: skip
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.PRUNED] * 2
     assert "buffer" in study.trials[0].user_attrs["error"]
+
+
+def test_another_search_in_the_same_out_is_refused_and_the_task_is_in_the_yaml(tmp_path,
+                                                                              capsys):  # fmt: skip
+    from ilc_gym.cli import main
+
+    out = str(tmp_path / "s")
+    argv = ["rl-search", "--algo", "ppo", "--n-timesteps", "96", "--train-seeds", "0",
+            "--eval-seeds", "5", "--out", out]  # fmt: skip
+    assert main([*argv, "--n-trials", "1", "--env-kwargs", json.dumps(ENV)]) == 0
+    assert main([*argv, "--n-trials", "2", "--env-kwargs", json.dumps(ENV)]) == 0  # grows
+    assert json.loads((tmp_path / "s" / "search.json").read_text())["n_trials"] == 2
+    other = dict(ENV, friction="sign")
+    capsys.readouterr()
+    assert main([*argv, "--n-trials", "2", "--env-kwargs", json.dumps(other)]) == 2
+    assert "--out" in capsys.readouterr().err
+    header = (tmp_path / "s" / "ppo.yml").read_text()
+    assert '# env kwargs of the search: {"budget": 10, "n_samples": 201}' in header
+    assert json.loads((tmp_path / "s" / "search.json").read_text())["env_kwargs"] == ENV

@@ -8,6 +8,7 @@ pytest.importorskip("stable_baselines3")
 
 from agents.cli import METHODS, make_tuner, run_tuner
 from agents.compare import ALL_METHODS, METHOD_CHOICES, TUNED_METHODS
+from agents.jobs import tuned_hyperparams_sha256
 from agents.rl import load_hyperparams
 
 DIGITAL = "TT3000DigitalILC-v0"
@@ -51,8 +52,34 @@ def test_tuned_method_trains_with_the_tuned_values_within_its_budget(algo):
     assert used["learning_rate"] == pytest.approx(tuned["learning_rate"])
     assert used["gamma"] == pytest.approx(tuned["gamma"])
     assert res.extra["hyperparams_file"] == f"agents/hyperparams/tuned/{algo}.yml"
+    assert res.extra["hyperparams_sha256"] == tuned_hyperparams_sha256(algo)
 
 
 def test_default_method_reports_no_tuned_file():
     res = run_tuner("ppo", 40, 0, ENV, rl_overrides=TINY)
     assert "hyperparams_file" not in res.extra and res.method == "ppo"
+
+
+@pytest.mark.parametrize("command", ["ladder", "compare"])
+def test_a_resume_refuses_tuned_runs_made_with_another_tuned_file(command, tmp_path, monkeypatch,
+                                                                  capsys):  # fmt: skip
+    """After a new rl-search rewrites agents/hyperparams/tuned/, the old -tuned jobs in an
+    --out must not be mixed into the new tables: the resume names them; --overwrite reruns."""
+    import json
+
+    from agents import jobs
+    from ilc_gym.cli import main
+
+    out = str(tmp_path / "o")
+    sizes = (["--budgets", "20", "--seeds", "1"] if command == "ladder"
+             else ["--budget", "20", "--seeds", "0"])  # fmt: skip
+    argv = [command, "--methods", "grid", "td3-tuned", *sizes, "--rl-net-arch", "16",
+            "--env-kwargs", json.dumps(ENV), "--out", out]  # fmt: skip
+    assert main(argv) == 0
+    assert main(argv) == 0  # same file: a plain resume
+    monkeypatch.setattr(jobs, "tuned_hyperparams_sha256", lambda algo: "0" * 64)  # a new search
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "td3-tuned" in err and "agents/hyperparams/tuned/td3.yml" in err and "--out" in err
+    assert main([*argv, "--overwrite"]) == 0
