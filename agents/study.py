@@ -7,7 +7,9 @@ itself resumable (finished jobs are files, written atomically, and a rerun skips
 so a part stopped at any point (Ctrl-C, a killed session) resumes where it was when it
 is run again; ``ilc-gym study run all`` runs the parts that are not finished yet.
 
-- ``ilc-gym study``: the parts, their commands, and whether each is finished;
+- ``ilc-gym study``: the parts, their commands, and whether each is finished (or
+  *outdated*: made by other commands than the part's current ones, e.g. before a budget
+  was added; ``run`` resumes it, computing only what is missing);
 - ``ilc-gym study run PART [PART ...]`` (or ``all``): run them; the wall time of each
   sitting is added to ``<part folder>/wall_time.json``;
 - ``ilc-gym study index``: write the study's results page, ``<root>/STUDY.md``: the
@@ -29,7 +31,7 @@ from pathlib import Path
 
 from agents.jobs import atomic_write_text
 
-__all__ = ["PARTS", "Part", "index", "main", "run_part"]
+__all__ = ["PARTS", "Part", "index", "main", "mark_finished", "run_part", "state"]
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,14 @@ def _rl_search_commands(env_kwargs: str | None = None) -> tuple[tuple[str, ...],
     )
 
 
+def _rl_tuned_command(env_kwargs: str | None = None) -> tuple[str, ...]:
+    """The ladder of default against tuned PPO/SAC/TD3 at 1,000 and 5,000 trials, 5 seeds."""
+    extra = () if env_kwargs is None else ("--env-kwargs", env_kwargs)
+    return ("ladder", "--preset", "digital", *extra, "--methods", "ppo", "ppo-tuned", "sac",
+            "sac-tuned", "td3", "td3-tuned", "--budgets", "1000", "5000", "--seeds", "5",
+            "--seeds-large", "5", "--out", "{out}")  # fmt: skip
+
+
 _LADDER_NOTE = "every method at 200/1,000/5,000/20,000 trials, 10 seeds up to 1,000, 5 above"
 
 PARTS: dict[str, Part] = {
@@ -122,36 +132,37 @@ PARTS: dict[str, Part] = {
     ),
     "rl-tuned": Part(
         "rl_tuned_digital",
+        (_rl_tuned_command(),),
+        "ladder.json",
+        "default against tuned RL hyperparameters, 1,000 and 5,000 trials, seeds 0-4 "
+        "(disjoint from the search's), nominal robot",
+    ),
+    "rl-tuned-family": Part(
+        "rl_tuned_family",
+        (_rl_tuned_command('{"robot_family": "train"}'),),
+        "ladder.json",
+        "the same on the robot family's training robots (a robot per episode, seeds 0-4: "
+        "not the search's seeds)",
+    ),
+    "headroom": Part(
+        "headroom_digital",
         (
             (
-                "ladder",
-                "--preset",
-                "digital",
-                "--methods",
+                "headroom",
+                "--meta-methods",
                 "ppo",
                 "ppo-tuned",
                 "sac",
                 "sac-tuned",
                 "td3",
                 "td3-tuned",
-                "--budgets",
-                "1000",
-                "--seeds",
-                "5",
                 "--out",
                 "{out}",
             ),
         ),
-        "ladder.json",
-        "default against tuned RL hyperparameters, 1,000 trials, seeds 0-4 (disjoint from "
-        "the search's)",
-    ),
-    "headroom": Part(
-        "headroom_digital",
-        (("headroom", "--out", "{out}"),),
         "headroom.json",
         "robot family on TT3000DigitalILC-v0: 16 held-out draws, per-draw oracles vs robust "
-        "gains, saturation rules, tuners from scratch, meta-trained PPO",
+        "gains, saturation rules, tuners from scratch, meta-trained RL (default and tuned)",
     ),
 }
 
@@ -159,6 +170,33 @@ PARTS: dict[str, Part] = {
 def _argv(part: Part, root: Path) -> list[list[str]]:
     out = str(root / part.folder)
     return [[a.replace("{out}", out) for a in cmd] for cmd in part.commands]
+
+
+#: written into a part's folder when its commands finish: which commands made it
+MARKER = "study_part.json"
+
+
+def state(name: str, root: Path) -> str:
+    """``"finished"``, ``"outdated"`` (its done file was made by other commands than the
+    part's current ones, e.g. before a budget was added: ``run`` resumes it) or
+    ``"not finished"``."""
+    part = PARTS[name]
+    folder = root / part.folder
+    if not (folder / part.done_file).is_file():
+        return "not finished"
+    marker = folder / MARKER
+    if marker.is_file():
+        made_by = json.loads(marker.read_text()).get("commands")
+        if made_by == [list(c) for c in part.commands]:
+            return "finished"
+    return "outdated"
+
+
+def mark_finished(name: str, root: Path) -> None:
+    """Record that part ``name``'s current commands made its folder (``run`` does this)."""
+    part = PARTS[name]
+    text = json.dumps({"part": name, "commands": [list(c) for c in part.commands]}, indent=1)
+    atomic_write_text(root / part.folder / MARKER, text + "\n")
 
 
 def _wall(folder: Path) -> float | None:
@@ -186,6 +224,8 @@ def run_part(name: str, root: Path) -> int:
     log["sittings"].append({"seconds": round(time.perf_counter() - t0, 1), "status": status,
                             "started": time.strftime("%Y-%m-%d %H:%M:%S")})  # fmt: skip
     atomic_write_text(f, json.dumps(log, indent=1) + "\n")
+    if status == 0:
+        mark_finished(name, root)
     return status
 
 
@@ -237,9 +277,8 @@ def index(root: Path) -> str:
         folder = root / part.folder
         cmds = "<br>".join(f"`ilc-gym {shlex.join(a)}`" for a in _argv(part, root))
         wall = _wall(folder)
-        state = "finished" if (folder / part.done_file).is_file() else "not finished"
         w = f"{wall / 60:.0f} min" if wall is not None else "-"
-        lines.append(f"| `{name}` | {part.what} | {cmds} | {w} | {state} |")
+        lines.append(f"| `{name}` | {part.what} | {cmds} | {w} | {state(name, root)} |")
     lines.append("")
     for name, part in PARTS.items():
         folder = root / part.folder
@@ -274,9 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.action == "list":
         for name, part in PARTS.items():
-            folder = args.root / part.folder
-            state = "finished" if (folder / part.done_file).is_file() else "not finished"
-            print(f"{name:<16} {state:<13} {part.what}")
+            print(f"{name:<16} {state(name, args.root):<13} {part.what}")
             for a in _argv(part, args.root):
                 print(f"{'':<16} ilc-gym {shlex.join(a)}")
         return 0
@@ -291,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"run takes parts among {', '.join(PARTS)} or 'all', got {args.parts or 'none'}")
     for name in names:
         part = PARTS[name]
-        if args.parts == ["all"] and (args.root / part.folder / part.done_file).is_file():
+        if args.parts == ["all"] and state(name, args.root) == "finished":
             print(f"ilc-gym study: [{name}] finished, skipped", file=sys.stderr)
             continue
         status = run_part(name, args.root)

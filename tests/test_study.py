@@ -45,3 +45,21 @@ def test_run_names_an_unknown_part(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         study.main(["run", "nope", "--root", str(tmp_path)])
     assert e.value.code == 2 and "nope" in capsys.readouterr().err
+
+
+def test_a_part_whose_commands_grew_is_outdated_and_run_all_extends_it(tmp_path, monkeypatch,
+                                                                       capsys):  # fmt: skip
+    monkeypatch.setattr(study, "PARTS", {"tiny": TINY})
+    assert study.main(["run", "tiny", "--root", str(tmp_path)]) == 0
+    assert study.state("tiny", tmp_path) == "finished"
+    (cmd,) = TINY.commands
+    grown = study.Part(TINY.folder, ((*cmd[:6], "40", *cmd[6:]),), TINY.done_file,
+                       TINY.what)  # a budget added  # fmt: skip
+    assert grown.commands[0][4:8] == ("--budgets", "20", "40", "--seeds")
+    monkeypatch.setattr(study, "PARTS", {"tiny": grown})
+    assert study.state("tiny", tmp_path) == "outdated"
+    assert study.main(["list", "--root", str(tmp_path)]) == 0
+    assert "outdated" in capsys.readouterr().out
+    assert study.main(["run", "all", "--root", str(tmp_path)]) == 0  # not skipped: resumed
+    assert len(list((tmp_path / "tiny_ladder" / "jobs").glob("*.json"))) == 8
+    assert study.state("tiny", tmp_path) == "finished"

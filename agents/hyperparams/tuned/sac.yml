@@ -1,7 +1,8 @@
 # SAC on TT3000DigitalILC-v0, tuned by `ilc-gym rl-search` (rl-zoo3's spaces):
-# best of 8 Optuna trials, mean eval return -32.733 on eval seeds [2000, 2001]
+# best of 8 Optuna trials, mean eval return -37.753 on eval seeds [2000, 2001]
 # after a run of budget 2000 env steps (training + its evaluation episode) on each of
 # training seeds [1000, 1001]; the search spent 32640 ILC trials.
+# env kwargs of the search: {"robot_family": "train"}
 # n_timesteps is capped by the tuner's trial budget, as in the default file.
 TT3000DigitalILC-v0:
   n_timesteps: 50000

@@ -1,0 +1,24 @@
+# TD3 on TT3000DigitalILC-v0, tuned by `ilc-gym rl-search` (rl-zoo3's spaces):
+# best of 8 Optuna trials, mean eval return -100.098 on eval seeds [2000, 2001]
+# after a run of budget 2000 env steps (training + its evaluation episode) on each of
+# training seeds [1000, 1001]; the search spent 32640 ILC trials.
+# env kwargs of the search: {"robot_family": "train"}
+# n_timesteps is capped by the tuner's trial budget, as in the default file.
+TT3000DigitalILC-v0:
+  n_timesteps: 50000
+  policy: MlpPolicy
+  n_envs: 8
+  buffer_size: 100000
+  learning_starts: 400
+  gamma: 0.9940896829225747
+  learning_rate: 0.0002437679519894711
+  batch_size: 128
+  train_freq: 6
+  gradient_steps: 6
+  tau: 0.006401079286161535
+  policy_kwargs:
+    net_arch:
+    - 400
+    - 300
+  noise_type: normal
+  noise_std: 0.3958625190413323
