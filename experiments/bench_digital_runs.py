@@ -1,0 +1,87 @@
+"""Repeat ``ilc-gym bench --digital`` several times and report the medians across runs.
+
+One run of :func:`ilc_gym.bench_digital.bench_digital` already takes medians over
+interleaved repeats; on a shared VM the run-to-run spread is still about +-15 %, so a
+target is judged on the median of several runs. Each run also records the load
+average and the share of CPU time the hypervisor stole from this VM while it ran
+(``/proc/stat``), so that a slow run can be told from a slow kernel.
+
+    PYTHONPATH=. python experiments/bench_digital_runs.py --runs 5 --repeats 11 \
+        --json experiments/results/bench_digital_runs.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+KEYS = (
+    "digital_one_trials_per_s",
+    "digital_batch_trials_per_s",
+    "env_overhead",
+    "vec_env_overhead",
+    "env_steps_per_s",
+    "vec_env_steps_per_s",
+)
+
+
+def _cpu_times() -> tuple[int, int]:
+    """(total, steal) jiffies of all CPUs from /proc/stat ((0, 0) where it is missing)."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    except OSError:
+        return 0, 0
+    vals = [int(x) for x in fields]
+    return sum(vals), (vals[7] if len(vals) > 7 else 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: ``--runs`` runs of the digital bench, each run's numbers and medians."""
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--runs", type=int, default=5, help="bench runs (default 5)")
+    p.add_argument("--repeats", type=int, default=11, help="timed repeats per run (default 11)")
+    p.add_argument("--pause", type=float, default=5.0, help="seconds between runs (default 5)")
+    p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    args = p.parse_args(argv)
+    if args.runs < 1 or args.repeats < 1:
+        p.error("--runs and --repeats must be >= 1")
+    from ilc_gym.bench_digital import bench_digital
+
+    runs = []
+    for i in range(args.runs):
+        if i:
+            time.sleep(args.pause)
+        load0, (tot0, st0) = os.getloadavg()[0], _cpu_times()
+        t0 = time.time()
+        r = bench_digital(repeats=args.repeats)
+        tot1, st1 = _cpu_times()
+        steal = (st1 - st0) / (tot1 - tot0) if tot1 > tot0 else float("nan")
+        run = {**{k: r[k] for k in KEYS}, "seconds": time.time() - t0,
+               "load_before": load0, "steal_share": steal}  # fmt: skip
+        runs.append(run)
+        print(f"run {i + 1}/{args.runs}: one {run['digital_one_trials_per_s']:.0f}, batched "
+              f"{run['digital_batch_trials_per_s']:.0f} trials/s, env overhead "
+              f"{100 * run['env_overhead']:.1f} %, vec env {100 * run['vec_env_overhead']:.1f} %"
+              f" (load {load0:.2f}, steal {100 * steal:.0f} %)", flush=True)  # fmt: skip
+    med = {k: statistics.median(r[k] for r in runs) for k in KEYS}
+    print(f"median of {args.runs}: one {med['digital_one_trials_per_s']:.0f}, batched "
+          f"{med['digital_batch_trials_per_s']:.0f} trials/s, env overhead "
+          f"{100 * med['env_overhead']:.1f} %, "
+          f"vec env {100 * med['vec_env_overhead']:.1f} %")  # fmt: skip
+    if args.json is not None:
+        out = {"config": {"runs": args.runs, "repeats": args.repeats, "cpus": os.cpu_count()},
+               "runs": runs, "median": med}  # fmt: skip
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.json.with_suffix(".tmp")
+        tmp.write_text(json.dumps(out, indent=1) + "\n")
+        os.replace(tmp, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
