@@ -213,6 +213,7 @@ def run_part(name: str, root: Path) -> int:
     part = PARTS[name]
     folder = root / part.folder
     t0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%d %H:%M:%S")
     status = 0
     for argv in _argv(part, root):
         print(f"ilc-gym study: [{name}] ilc-gym {shlex.join(argv)}", file=sys.stderr)
@@ -222,7 +223,7 @@ def run_part(name: str, root: Path) -> int:
     f = folder / "wall_time.json"
     log = json.loads(f.read_text()) if f.is_file() else {"sittings": []}
     log["sittings"].append({"seconds": round(time.perf_counter() - t0, 1), "status": status,
-                            "started": time.strftime("%Y-%m-%d %H:%M:%S")})  # fmt: skip
+                            "started": started})  # fmt: skip
     atomic_write_text(f, json.dumps(log, indent=1) + "\n")
     if status == 0:
         mark_finished(name, root)

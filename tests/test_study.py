@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import pytest
 
@@ -33,6 +34,9 @@ def test_a_part_runs_resumes_and_lands_on_the_index(tmp_path, monkeypatch, capsy
     assert [j.stat().st_mtime_ns for j in jobs] == stamp
     sittings = json.loads((tmp_path / "tiny_ladder" / "wall_time.json").read_text())["sittings"]
     assert len(sittings) == 2 and all(s["status"] == 0 for s in sittings)
+    # "started" is when the sitting began: before its first job was written (1 s clock)
+    began = time.mktime(time.strptime(sittings[0]["started"], "%Y-%m-%d %H:%M:%S"))
+    assert began <= min(stamp) / 1e9 and began >= min(stamp) / 1e9 - 60
     assert study.main(["index", "--root", str(tmp_path)]) == 0
     page = (tmp_path / "STUDY.md").read_text()
     summary = json.loads((tmp_path / "tiny_ladder" / "ladder.json").read_text())["summary"]
