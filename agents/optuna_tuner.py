@@ -27,8 +27,9 @@ work:
   charged counts: finished ones, and trials left RUNNING by a killed process, which
   are marked FAIL and re-run with the same parameters, within the same budget
   (``budget // horizon`` Optuna trials in all, across every interruption);
-- Ctrl-C is deferred while Optuna runs: the trial under way finishes and is stored,
-  the study stops, the lock is released, and then ``KeyboardInterrupt`` is raised.
+- Ctrl-C is deferred while the study is open (from opening the storage to releasing
+  the lock): the trial under way finishes and is stored, the study stops, the lock is
+  released, and then ``KeyboardInterrupt`` is raised.
   An interrupt that landed inside Optuna's storage layer could leave it half-written
   (SQLAlchemy logs a traceback when it is interrupted while resetting a connection).
   A second Ctrl-C interrupts at once;
@@ -240,49 +241,50 @@ class OptunaTuner:
         space = benv.gain_space
         url = self._storage_url()
         name = self.study_name or self.default_study_name(seed, budget, benv.cfg)
-        storage = None if url is None else _open_storage(url)
-        lock = None if storage is None else _StudyLock(storage, name)
-        if lock is not None:
-            lock.acquire()
-        try:
-            study = optuna.create_study(
-                study_name=name, storage=storage, sampler=self._make_sampler(seed),
-                direction="maximize", load_if_exists=True,
-            )  # fmt: skip
-            n_charged = self._replay(study, benv)
+        # Ctrl-C is deferred from opening the storage to releasing the lock: an interrupt
+        # landing inside SQLAlchemy can leave a connection half reset (and it logs a
+        # traceback); the trial under way finishes, then KeyboardInterrupt is raised
+        with _deferred_sigint() as pending:
+            storage = None if url is None else _open_storage(url)
+            lock = None if storage is None else _StudyLock(storage, name)
+            if lock is not None:
+                lock.acquire()
+            try:
+                study = optuna.create_study(
+                    study_name=name, storage=storage, sampler=self._make_sampler(seed),
+                    direction="maximize", load_if_exists=True,
+                )  # fmt: skip
+                n_charged = self._replay(study, benv)
 
-            def objective(trial: optuna.Trial) -> float:
-                a = np.array([trial.suggest_float(n, -1.0, 1.0) for n in GAIN_NAMES])
-                ep, (entry,) = benv.evaluate(space.to_gains(a)[None])
-                entry["optuna_trial"] = trial.number
-                # what a resume replays without simulating again
-                trial.set_user_attr("run", {"entry": entry, "e_max": ep.e_max[0].tolist()})
-                if lock is not None:
-                    lock.renew()
-                return entry["score"]
+                def objective(trial: optuna.Trial) -> float:
+                    a = np.array([trial.suggest_float(n, -1.0, 1.0) for n in GAIN_NAMES])
+                    ep, (entry,) = benv.evaluate(space.to_gains(a)[None])
+                    entry["optuna_trial"] = trial.number
+                    # what a resume replays without simulating again
+                    trial.set_user_attr("run", {"entry": entry, "e_max": ep.e_max[0].tolist()})
+                    if lock is not None:
+                        lock.renew()
+                    return entry["score"]
 
-            n_left = max(0, n_opt - n_charged)
-            interrupted = False
-            if n_left:
-                # ERROR: a second Ctrl-C inside a trial is reported by the CLI in one line,
-                # not by Optuna's trial-failure warning with its traceback (the trial stays
-                # FAIL, charged, and the study resumes after it)
-                logging.getLogger("optuna").setLevel(logging.ERROR)
-                try:
-                    with _deferred_sigint() as pending:
+                def stop_if_interrupted(study: optuna.Study, _t: Any) -> None:
+                    if pending.is_set():
+                        study.stop()
 
-                        def stop_if_interrupted(study: optuna.Study, _t: Any) -> None:
-                            if pending.is_set():
-                                study.stop()
-
+                n_left = max(0, n_opt - n_charged)
+                if n_left and not pending.is_set():
+                    # ERROR: a second Ctrl-C inside a trial is reported by the CLI in one
+                    # line, not by Optuna's trial-failure warning with its traceback (the
+                    # trial stays FAIL, charged, and the study resumes after it)
+                    logging.getLogger("optuna").setLevel(logging.ERROR)
+                    try:
                         study.optimize(objective, n_trials=n_left,
                                        callbacks=[stop_if_interrupted])  # fmt: skip
-                        interrupted = pending.is_set()
-                finally:
-                    logging.getLogger("optuna").setLevel(logging.WARNING)
-        finally:
-            if lock is not None:
-                lock.release()
+                    finally:
+                        logging.getLogger("optuna").setLevel(logging.WARNING)
+            finally:
+                if lock is not None:
+                    lock.release()
+            interrupted = pending.is_set()
         if interrupted:
             raise KeyboardInterrupt
         return benv.result(

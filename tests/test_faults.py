@@ -306,3 +306,19 @@ def test_ctrl_c_inside_optuna_finishes_the_trial_then_stops_and_a_second_one_abo
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(1)  # not reached: the second one raises
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_ctrl_c_while_the_study_opens_runs_no_trial_and_releases_the_lock(tmp_path, monkeypatch):
+    real = OptunaTuner._replay
+
+    def replay(study, benv):
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C between storage calls, before optimize
+        return real(study, benv)
+
+    monkeypatch.setattr(OptunaTuner, "_replay", staticmethod(replay))
+    with pytest.raises(KeyboardInterrupt):
+        OptunaTuner("tpe", out_dir=tmp_path).tune(100, 0, ENV)
+    assert _trials(tmp_path / "optuna.db") == {}
+    with sqlite3.connect(tmp_path / "optuna.db") as con:
+        assert not con.execute("SELECT * FROM studies WHERE study_name LIKE '%:lock'").fetchall()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
