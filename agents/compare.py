@@ -63,6 +63,7 @@ from agents.jobs import (
     check_tuned_result,
     prepare_out,
     run_jobs,
+    tuned_algo,
 )
 from ilc_gym.cli_common import Parser, UsageError, guarded
 
@@ -156,7 +157,7 @@ def run_comparison(
         f = _job_file(out, s["method"], s["seed"])
         if not f.is_file():
             todo.append(s)
-        elif s["method"].removesuffix("-inc").endswith("-tuned"):
+        elif tuned_algo(s["method"]) is not None:  # only those record their YAML's hash
             sha = json.loads(f.read_text())["result"].get("extra", {}).get("hyperparams_sha256")
             check_tuned_result(s["method"], sha, f"job {f.stem}")
     for spec in todo:

@@ -54,6 +54,7 @@ from agents.base import EnvConfig
 from agents.budget import make_vec, play, replay, task_constants
 from agents.jobs import check_out_dir, prepare_out
 from agents.jobstore import JobStore
+from ilc_gym.cli_common import Parser
 
 __all__ = [
     "DIGITAL_ID",
@@ -444,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
     from agents.headroom_report import write_outputs
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    p = argparse.ArgumentParser(prog="ilc-gym headroom", description=__doc__,
+    p = Parser(prog="ilc-gym headroom", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     d = HeadroomConfig()
     p.add_argument("--env-id", default=d.env_id, choices=(DIGITAL_ID, "TT3000ILC-v0"))

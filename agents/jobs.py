@@ -112,6 +112,12 @@ def tuned_hyperparams_sha256(algo: str) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def tuned_algo(method: str) -> str | None:
+    """The algorithm of a ``<algo>-tuned[-inc]`` method id, else None."""
+    base = method.removesuffix("-inc")
+    return base.removesuffix("-tuned") if base.endswith("-tuned") else None
+
+
 def check_tuned_result(method: str, sha256: str | None, what: str) -> None:
     """Refuse a stored result of a ``-tuned`` RL method made with other hyperparameters.
 
@@ -119,10 +125,9 @@ def check_tuned_result(method: str, sha256: str | None, what: str) -> None:
     file (from before a new ``ilc-gym rl-search``) into tables labelled with the new
     one. Other methods pass.
     """
-    base = method.removesuffix("-inc")
-    if not base.endswith("-tuned"):
+    algo = tuned_algo(method)
+    if algo is None:
         return
-    algo = base.removesuffix("-tuned")
     if sha256 != tuned_hyperparams_sha256(algo):
         raise UsageError(
             "--out",

@@ -55,6 +55,7 @@ import numpy as np
 from agents import stats
 from agents.base import EnvConfig
 from agents.jobstore import JobStore, write_json_atomic
+from ilc_gym.cli_common import Parser
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -399,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
     from agents.jobs import EXECUTORS, prepare_out
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    p = argparse.ArgumentParser(prog="ilc-gym ladder", description=__doc__,
+    p = Parser(prog="ilc-gym ladder", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=METHOD_CHOICES)
     p.add_argument("--budgets", type=int, nargs="+", default=list(DEFAULT_BUDGETS),

@@ -329,7 +329,8 @@ def _deferred_sigint() -> Iterator[threading.Event]:
     event never fires and SIGINT keeps its current behaviour.
     """
     pending = threading.Event()
-    previous = signal.getsignal(signal.SIGINT) if _on_main_thread() else signal.SIG_IGN
+    on_main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if on_main else signal.SIG_IGN
     if previous == signal.SIG_IGN:
         yield pending
         return
@@ -345,7 +346,3 @@ def _deferred_sigint() -> Iterator[threading.Event]:
         yield pending
     finally:
         signal.signal(signal.SIGINT, previous)
-
-
-def _on_main_thread() -> bool:
-    return threading.current_thread() is threading.main_thread()

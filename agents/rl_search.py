@@ -63,6 +63,7 @@ import yaml
 
 from agents.base import EnvConfig
 from agents.jobs import atomic_write_text, prepare_out
+from ilc_gym.cli_common import Parser
 
 __all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
 
@@ -235,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     from agents.cli import add_env_arguments, env_kwargs_from_args
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    p = argparse.ArgumentParser(prog="ilc-gym rl-search", description=__doc__,
+    p = Parser(prog="ilc-gym rl-search", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--algo", required=True, choices=ALGOS)
     p.add_argument(

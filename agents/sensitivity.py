@@ -15,7 +15,6 @@ over seeds, and the change from the given gains in units of that standard error)
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -27,6 +26,7 @@ import numpy as np
 from agents.base import EnvConfig
 from agents.budget import make_vec, replay, task_constants
 from agents.jobs import atomic_write_text
+from ilc_gym.cli_common import Parser
 from ilc_gym.gains import GAIN_NAMES, PAPER_GAINS
 
 __all__ = ["FACTORS", "constant_gain_returns", "main", "sensitivity_table"]
@@ -120,7 +120,7 @@ def _markdown(rows: list[dict[str, Any]], env_id: str, n_seeds: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="ilc-gym sensitivity",
         description="Return at given gains, each gain scaled by 1/4 .. 4, the corner and the "
         "paper's gains, on the env (one episode per seed).",

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from agents.jobs import atomic_write_text
+from ilc_gym.cli_common import Parser
 
 __all__ = ["PARTS", "Part", "index", "main", "mark_finished", "run_part", "state"]
 
@@ -300,7 +301,7 @@ def index(root: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym study``."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    p = argparse.ArgumentParser(prog="ilc-gym study", description=__doc__,
+    p = Parser(prog="ilc-gym study", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("action", nargs="?", default="list", choices=("list", "run", "index"))
     p.add_argument("parts", nargs="*", metavar="PART",
