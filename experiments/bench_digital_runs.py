@@ -22,6 +22,8 @@ from pathlib import Path
 KEYS = (
     "digital_one_trials_per_s",
     "digital_batch_trials_per_s",
+    "digital_one_recorded_trials_per_s",
+    "digital_batch_recorded_trials_per_s",
     "env_overhead",
     "vec_env_overhead",
     "env_steps_per_s",

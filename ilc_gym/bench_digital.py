@@ -4,7 +4,8 @@
 runs at gains on the digital task's ridge through:
 
 - the digital kernel for one run (one core) and for ``batch`` runs (both cores), via
-  :class:`ilc_gym.LearningRun`;
+  :class:`ilc_gym.LearningRun`, as the envs and tuners run it (no trajectories
+  recorded: ``record=False``), and recording them (``*_recorded``);
 - ``TT3000DigitalILC-v0`` (unwrapped) and its batched vector env with ``num_envs``
   sub-envs, against the same kernel calls (the env-layer overhead, target <= 15 %);
 - the continuous kernel (``ILCSimulator.run``) on the default 1001-point grid and on
@@ -45,10 +46,12 @@ def bench_digital(
 
     sim = DigitalSimulator()
     gains = np.array([RIDGE_GAINS])
-    one = LearningRun(sim, 1)
-    many = LearningRun(sim, batch)
+    one = LearningRun(sim, 1, record=False)
+    one_rec = LearningRun(sim, 1)
+    many = LearningRun(sim, batch, record=False)
+    many_rec = LearningRun(sim, batch)
     many_gains = np.ascontiguousarray(np.repeat(gains, batch, axis=0))
-    vec_run = LearningRun(sim, num_envs)
+    vec_run = LearningRun(sim, num_envs, record=False)
     vec_gains = np.ascontiguousarray(np.repeat(gains, num_envs, axis=0))
     env = gym.make("TT3000DigitalILC-v0").unwrapped
     action = env.core.space.to_action(RIDGE_GAINS)
@@ -81,6 +84,8 @@ def bench_digital(
     fns = {
         "digital_one": lambda: kernel_runs(one, gains),
         "digital_batch": lambda: kernel_runs(many, many_gains),
+        "digital_one_recorded": lambda: kernel_runs(one_rec, gains),
+        "digital_batch_recorded": lambda: kernel_runs(many_rec, many_gains),
         "env": env_run,
         "vec_kernel": vec_kernel_run,
         "vec_env": vec_env_run,
@@ -94,6 +99,8 @@ def bench_digital(
         "n_samples": float(sim.n_samples),
         "digital_one_trials_per_s": n_trials / t["digital_one"],
         "digital_batch_trials_per_s": batch * n_trials / t["digital_batch"],
+        "digital_one_recorded_trials_per_s": n_trials / t["digital_one_recorded"],
+        "digital_batch_recorded_trials_per_s": batch * n_trials / t["digital_batch_recorded"],
         "env_steps_per_s": n_trials / t["env"],
         "env_overhead": t["env"] / t["digital_one"] - 1.0,
         "vec_env_steps_per_s": num_envs * (n_trials - 1) / t["vec_env"],

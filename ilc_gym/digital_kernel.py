@@ -31,6 +31,13 @@ feedback, eq. (2) update with L = A_hat) the way a servo drive does:
   off). The forward pass starts in the steady state of u_l(t_0) and the backward pass
   in that of the forward pass's last output, so a constant signal passes unchanged.
 
+The update is computed inside the sample loop, one sample behind it: once y(t_k) is
+known, u_l(t_{k-1}) + A_hat c_{k-1} is formed from the measured errors at k - 2, k - 1
+and k (kept in scalars, so the update reads nothing back from memory) and passes the
+Q-filter's forward pass at once; the backward pass and the clip to U^max follow the
+loop. The arithmetic, operation for operation, is that of the update as a separate
+pass after the trial (tests/test_digital_bits.py).
+
 The tracking error that counts (e_l^max, the stats) is that of the *true* joint
 positions at the sample instants, as in the continuous kernel.
 
@@ -51,9 +58,11 @@ five sincos per sample (four RK4 stages and the feedback, whose sin and cos are 
 side by side so that they fuse) and the tanh of the Coulomb shapes, which
 :func:`ilc_gym.kernel._shape` skips where it is exactly +-1 (|v| >= 20 eps, about 70 %
 of the samples; the calls left are the slow ones, near rest). The learning update
-runs its interior samples without branches and filters both joints in one loop (two
-independent recursions side by side). None of this changes a bit of any output
-(tests/test_digital_bits.py pins whole learning runs from before these changes).
+runs inside the sample loop (above), and the Q-filter's backward pass filters both
+joints in one loop (two independent recursions side by side). The recorded outputs
+(y, q_out, tau) can be switched off; the learning needs none of them. None of this
+changes a bit of any output (tests/test_digital_bits.py pins whole learning runs from
+before these changes).
 """
 
 from __future__ import annotations
@@ -133,94 +142,75 @@ def _feedback(pe, traj, k, y1, y2, z1, z2, kp, kv):
 
 
 @njit(cache=True, inline="always")
-def _learn(pe, traj, y, cos_y, u, lp, lv, ts, k, km, kp, u_next):
-    """u_l + A_hat(y_k) c_k at sample k into ``u_next[k]``: c_k = e''_k + Lv e'_k + Lp e_k
-    of the measured error e = q_d - y, with e' and e'' by central differences over the
-    neighbours ``km``, ``kp`` (k -+ 1 inside, the even extension at the ends)."""
-    m0 = traj[km, 0, 0] - y[km, 0]
-    m1 = traj[km, 0, 1] - y[km, 1]
-    z0 = traj[k, 0, 0] - y[k, 0]
-    z1 = traj[k, 0, 1] - y[k, 1]
-    p0 = traj[kp, 0, 0] - y[kp, 0]
-    p1 = traj[kp, 0, 1] - y[kp, 1]
+def _learn(pe, ts, lp, lv, c2, u1, u2, m0, m1, z0, z1, p0, p1):
+    """Eq. (2) at one sample j: u_l(t_j) + A_hat(y_j) c_j, c_j = e''_j + Lv e'_j + Lp e_j.
+
+    e = q_d - y is the measured error; e' and e'' are central differences of its
+    values at the neighbours (m: j - 1, p: j + 1, the even extension at the ends) and
+    at j (z). ``c2`` is cos(y_2(t_j)), A_hat's argument; (u1, u2) is u_l(t_j).
+    """
     cc1 = (p0 - 2.0 * z0 + m0) / (ts * ts) + lv * ((p0 - m0) / (2.0 * ts)) + lp * z0
     cc2 = (p1 - 2.0 * z1 + m1) / (ts * ts) + lv * ((p1 - m1) / (2.0 * ts)) + lp * z1
-    c2 = cos_y[k]
     h11 = pe[0] + 2.0 * pe[1] * c2  # eq. (8) of the model at the measured q
     h12 = pe[2] + pe[1] * c2
-    u_next[k, 0] = u[k, 0] + h11 * cc1 + h12 * cc2
-    u_next[k, 1] = u[k, 1] + h12 * cc1 + pe[2] * cc2
+    return u1 + h11 * cc1 + h12 * cc2, u2 + h12 * cc1 + pe[2] * cc2
 
 
-@njit(cache=True)
-def _zero_phase(x, kq, start):
-    """Q-filter in place: a 2nd-order Butterworth low-pass run forward, then backward.
+@njit(cache=True, inline="always")
+def _q_coefficients(kq):
+    """(b0, b1, a1, a2) of the Q-filter's 2nd-order Butterworth low-pass section.
 
     ``kq = tan(pi f_c Ts)`` (bilinear transform, prewarped at the per-pass cutoff f_c).
-    The forward pass starts in the steady state of ``start`` (2,) and the backward pass
-    in that of the forward pass's last output, so a constant signal passes unchanged.
-    ``start`` is u_l(t_0), the smooth previous feedforward, not x[0]: x[0] carries one
-    sample of twice-differenced encoder noise, which a steady-state start would spread
-    over the filter's settling time with full weight.
     """
-    n = x.shape[0]
     k2 = kq * kq
     norm = 1.0 / (1.0 + math.sqrt(2.0) * kq + k2)
     b0 = k2 * norm
-    b1 = 2.0 * b0
-    a1 = 2.0 * (k2 - 1.0) * norm
-    a2 = (1.0 - math.sqrt(2.0) * kq + k2) * norm
-    # The two joints run in one loop: each pass is a chain of dependent multiply-adds,
-    # so two independent chains side by side take about the time of one (the
-    # arithmetic of each joint is unchanged).
-    for direction in range(2):
-        first = 0 if direction == 0 else n - 1
-        step = 1 if direction == 0 else -1
-        x0 = start[0] if direction == 0 else x[first, 0]
-        w0 = start[1] if direction == 0 else x[first, 1]
-        s1 = (1.0 - b0) * x0  # steady state of the transposed direct form II
-        s2 = (b0 - a2) * x0
-        t1 = (1.0 - b0) * w0
-        t2 = (b0 - a2) * w0
-        k = first
-        for _ in range(n):
-            xi = x[k, 0]
-            yi = b0 * xi + s1
-            s1 = b1 * xi - a1 * yi + s2
-            s2 = b0 * xi - a2 * yi
-            x[k, 0] = yi
-            wi = x[k, 1]
-            zi = b0 * wi + t1
-            t1 = b1 * wi - a1 * zi + t2
-            t2 = b0 * wi - a2 * zi
-            x[k, 1] = zi
-            k += step
+    return b0, 2.0 * b0, 2.0 * (k2 - 1.0) * norm, (1.0 - math.sqrt(2.0) * kq + k2) * norm
+
+
+@njit(cache=True, inline="always")
+def _q_start(b0, a2, x0):
+    """The steady state (s1, s2) of the transposed direct form II for a constant x0."""
+    return (1.0 - b0) * x0, (b0 - a2) * x0
+
+
+@njit(cache=True, inline="always")
+def _q_step(b0, b1, a1, a2, xi, s1, s2):
+    """One sample of the Q-filter's section: (output, s1, s2)."""
+    yi = b0 * xi + s1
+    return yi, b1 * xi - a1 * yi + s2, b0 * xi - a2 * yi
 
 
 @njit(cache=True)
-def _update(pe, traj, y, cos_y, u, lp, lv, ts, kq, ext_arr, bound, u_next, stats):
-    """Eq. (2) with L = A_hat(q_l) (eq. 10) on the measured error, offline after the trial.
+def _backward(x, kq, ext_arr, bound, stats):
+    """The Q-filter's backward pass over ``x`` (the forward pass's output) in place,
+    then u_{l+1} clipped to U^max. Returns False (stats set to the bound) if u_{l+1} is
+    not finite.
 
-    u_{l+1} = Q[u_l + A_hat(y_k) c_k], c_k = e''_k + Lv e'_k + Lp e_k; then clipped
-    to U^max. Returns False (stats set to the bound) if u_{l+1} is not finite.
+    The backward pass starts in the steady state of the forward pass's last output, so
+    a constant signal passes the zero-phase filter unchanged. ``kq = 0``: no filter.
     """
-    n = u.shape[0]
-    # the ends (even extension: e_{-1} = e_1, e_N = e_{N-2}) apart, so that the
-    # interior loop has no branch and the compiler can vectorize it
-    _learn(pe, traj, y, cos_y, u, lp, lv, ts, 0, 1, 1, u_next)
-    for k in range(1, n - 1):
-        _learn(pe, traj, y, cos_y, u, lp, lv, ts, k, k - 1, k + 1, u_next)
-    _learn(pe, traj, y, cos_y, u, lp, lv, ts, n - 1, n - 2, n - 2, u_next)
-    if kq > 0.0:  # u_{l+1} = Q[u_l + L c_l]
-        _zero_phase(u_next, kq, u[0])
+    n = x.shape[0]
     umax1, umax2 = ext_arr[0], ext_arr[1]
-    for k in range(n):
-        if not (math.isfinite(u_next[k, 0]) and math.isfinite(u_next[k, 1])):
+    filtered = kq > 0.0
+    b0, b1, a1, a2 = _q_coefficients(kq)
+    s1, s2 = _q_start(b0, a2, x[n - 1, 0])
+    t1, t2 = _q_start(b0, a2, x[n - 1, 1])
+    # The two joints run in one loop: each pass is a chain of dependent multiply-adds,
+    # so two independent chains side by side take about the time of one (the
+    # arithmetic of each joint is unchanged).
+    for k in range(n - 1, -1, -1):
+        yi = x[k, 0]
+        zi = x[k, 1]
+        if filtered:
+            yi, s1, s2 = _q_step(b0, b1, a1, a2, yi, s1, s2)
+            zi, t1, t2 = _q_step(b0, b1, a1, a2, zi, t1, t2)
+        if not (math.isfinite(yi) and math.isfinite(zi)):
             _diverged(stats, bound)
             return False
         # anti-windup: a feedforward beyond U^max cannot be applied, so it is not stored
-        u_next[k, 0] = min(max(u_next[k, 0], -umax1), umax1)
-        u_next[k, 1] = min(max(u_next[k, 1], -umax2), umax2)
+        x[k, 0] = min(max(yi, -umax1), umax1)
+        x[k, 1] = min(max(zi, -umax2), umax2)
     return True
 
 
@@ -247,7 +237,10 @@ def trial(
         q_out: (N, 4) output, the true sampled state (q, dq).
         tau: (N, 2) output, the torque applied (held) from t_k on [N m], saturated and
             load included; the last row is the torque the controller would send next.
-        u_next: (N, 2) output, u_{l+1}.
+            ``y``, ``q_out`` and ``tau`` of shapes (0, 2), (0, 4), (0, 2): not recorded
+            (the update does not read them back; u_next and stats are the same bit for
+            bit).
+        u_next: (N, 2) output, u_{l+1} (undefined if the trial diverged).
         stats: (N_STATS,) output, the layout of :func:`ilc_gym.kernel.trial`; the peak
             torque and the violation counts refer to the requested torque u_l + u_c.
 
@@ -264,6 +257,7 @@ def trial(
     kq = ctl[6]
     kp, kv, lp, lv = gains[0], gains[1], gains[2], gains[3]
     noisy = noise.shape[0] != 0
+    record = q_out.shape[0] != 0  # y, q_out and tau of shape (0, .): not recorded
     ptt = _scalars(pt)  # tuples: no array views (reference counts) inside the loop
     pet = _scalars(pe)
     umax1, umax2, qmin1, qmin2, qmax1, qmax2, load1, load2 = (
@@ -272,7 +266,13 @@ def trial(
     off1, off2 = offset[0], offset[1]
     ring = np.zeros((max(delay, 1), 2))  # feedback torques waiting to be applied
     slot = 0  # = k % delay, the ring slot of sample k
-    cos_y = np.empty(n)  # cos(y_2) at the samples, for A_hat(y) in the update
+    # the learning update runs one sample behind the loop (see the module docstring)
+    filtered = kq > 0.0
+    b0, b1, a1, a2 = _q_coefficients(kq)
+    s1, s2 = _q_start(b0, a2, u[0, 0])  # Q's forward pass starts in u_l(t_0)'s steady state
+    w1, w2 = _q_start(b0, a2, u[0, 1])
+    em1 = em2 = ez1 = ez2 = 0.0  # measured error at k - 2 and k - 1
+    cz = 0.0  # cos(y_2) at k - 1
     inv_ts = 1.0 / ts
     q1, q2, v1, v2 = x0[0], x0[1], x0[2], x0[3]
     z1 = 0.0  # filtered velocity estimate
@@ -300,10 +300,11 @@ def trial(
         sq_sum += en * en
         if q1 < qmin1 or q2 < qmin2 or q1 > qmax1 or q2 > qmax2:
             n_joint += 1
-        q_out[k, 0] = q1
-        q_out[k, 1] = q2
-        q_out[k, 2] = v1
-        q_out[k, 3] = v2
+        if record:
+            q_out[k, 0] = q1
+            q_out[k, 1] = q2
+            q_out[k, 2] = v1
+            q_out[k, 3] = v2
         # the encoder reading (and its noise) is all the controller knows of q
         r1 = q1 + noise[k, 0] if noisy else q1
         r2 = q2 + noise[k, 1] if noisy else q2
@@ -315,12 +316,26 @@ def trial(
         elif k > 0:  # backward difference through the first-order low-pass
             z1 += alpha_v * ((y1 - yp1) * inv_ts - z1)
             z2 += alpha_v * ((y2 - yp2) * inv_ts - z2)
-        y[k, 0] = y1
-        y[k, 1] = y2
+        if record:
+            y[k, 0] = y1
+            y[k, 1] = y2
         yp1 = y1
         yp2 = y2
         uc1, uc2, c2 = _feedback(pet, traj, k, y1, y2, z1, z2, kp, kv)
-        cos_y[k] = c2  # A_hat(y_k) of the update needs it
+        ep1 = traj[k, 0, 0] - y1  # measured error at k
+        ep2 = traj[k, 0, 1] - y2
+        if k > 0:  # eq. (2) at j = k - 1, now that y(t_k) is known
+            if k == 1:  # the even extension: e_{-1} = e_1
+                em1 = ep1
+                em2 = ep2
+            j = k - 1
+            f1, f2 = _learn(pet, ts, lp, lv, cz, u[j, 0], u[j, 1], em1, em2, ez1, ez2, ep1, ep2)
+            if filtered:  # Q's forward pass, one sample at a time
+                f1, s1, s2 = _q_step(b0, b1, a1, a2, f1, s1, s2)
+                f2, w1, w2 = _q_step(b0, b1, a1, a2, f2, w1, w2)
+            u_next[j, 0] = f1
+            u_next[j, 1] = f2
+        em1, em2, ez1, ez2, cz = ez1, ez2, ep1, ep2, c2
         if delay > 0:  # the torque of sample k - delay goes out now
             ap1 = ring[slot, 0]
             ap2 = ring[slot, 1]
@@ -338,12 +353,20 @@ def trial(
         # eq. (1) saturation, then the zero-order hold over [t_k, t_{k+1}), load added
         t1 = min(max(ur1, -umax1), umax1) + load1
         t2 = min(max(ur2, -umax2), umax2) + load2
-        tau[k, 0] = t1
-        tau[k, 1] = t2
+        if record:
+            tau[k, 0] = t1
+            tau[k, 1] = t2
         if k == n - 1:
             break
         q1, q2, v1, v2 = _hold(ptt, q1, q2, v1, v2, t1, t2, m, hs)
-    if not _update(pe, traj, y, cos_y, u, lp, lv, ts, kq, ext, bound, u_next, stats):
+    # eq. (2) at the last sample (e_N = e_{N-2}), then Q's backward pass and the clip
+    f1, f2 = _learn(pet, ts, lp, lv, cz, u[n - 1, 0], u[n - 1, 1], em1, em2, ez1, ez2, em1, em2)
+    if filtered:
+        f1, s1, s2 = _q_step(b0, b1, a1, a2, f1, s1, s2)
+        f2, w1, w2 = _q_step(b0, b1, a1, a2, f2, w1, w2)
+    u_next[n - 1, 0] = f1
+    u_next[n - 1, 1] = f2
+    if not _backward(u_next, kq, ext, bound, stats):
         return STATUS_DIVERGED
     stats[0] = e_max
     stats[1] = e1_max

@@ -279,8 +279,9 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
         self._obs = np.zeros(OBS_DIM, np.float32)
         self._le_prev = 0.0
-        # the learning run owns the feedforward, the trial buffers and the per-run inputs
-        self.run = core.make_run(1)
+        # the learning run owns the feedforward, the trial buffers and the per-run inputs;
+        # the trial's trajectory is kept only for render()
+        self.run = core.make_run(1, record=render_mode is not None)
         self._model_scale = np.ones(9)
         self._mismatch_index = -1
         self._robot = core.robot  # the robot of the family (held-out: fixed), or None

@@ -394,13 +394,14 @@ class EnvCore:
             rng.standard_normal(out=noise)
             noise *= noise_std
 
-    def make_run(self, n_runs: int) -> LearningRun | RunGroup:
+    def make_run(self, n_runs: int, *, record: bool = True) -> LearningRun | RunGroup:
         """The learning run(s) of this task: ``n_runs`` runs of the configured simulator
         (``robot_family="train"``: a :class:`RunGroup`, one simulator per run, set at
-        reset by ``run.set_sim``)."""
+        reset by ``run.set_sim``). ``record``: keep the trials' trajectories (only
+        rendering reads them; the scores come from the stats)."""
         if self.family_train:
-            return RunGroup([self.sim] * n_runs, noise=self.noisy)
-        return LearningRun(self.sim, n_runs, noise=self.noisy)
+            return RunGroup([self.sim] * n_runs, noise=self.noisy, record=record)
+        return LearningRun(self.sim, n_runs, noise=self.noisy, record=record)
 
     def draw_offset(
         self, rng: np.random.Generator, out: np.ndarray, robot: RobotTask | None = None

@@ -193,6 +193,7 @@ def _trial_body(
     ``limited`` (constants in :func:`_trial_nominal`, so the options they guard cost
     nothing there). ``limited``: saturate the torque and count limit violations."""
     n = u.shape[0]
+    record = q_out.shape[0] != 0  # q_out of shape (0, 4): the states are not recorded
     pt = _scalars(pt_arr)
     pe = _scalars(pe_arr)
     ext = (
@@ -236,10 +237,11 @@ def _trial_body(
                 n_torque += 1
             if q1 < ext[2] or q2 < ext[3] or q1 > ext[4] or q2 > ext[5]:
                 n_joint += 1
-        q_out[k, 0] = q1
-        q_out[k, 1] = q2
-        q_out[k, 2] = v1
-        q_out[k, 3] = v2
+        if record:
+            q_out[k, 0] = q1
+            q_out[k, 1] = q2
+            q_out[k, 2] = v1
+            q_out[k, 3] = v2
         # eq. (2)/(10): c = e'' + Lv e' + Lp e, with e'' from the dynamics (not differenced)
         # and e, e' as the controller measures them
         if noisy:
@@ -372,7 +374,8 @@ def trial(
         noise: (n, 4) measurement noise on (q, dq) at the grid points, interpolated
             linearly between them, or shape (0, 4) for none. It enters the feedback
             and the learning update; e_max is measured on the true state.
-        q_out: (n, 4) output, the sampled (true) state (q, dq).
+        q_out: (n, 4) output, the sampled (true) state (q, dq), or shape (0, 4) not
+            to record it (the other outputs are the same bit for bit).
         u_next, w_next: (n, 2) outputs, the next trial's feedforward.
         stats: (7,) output: e_max, e_max joint 1, e_max joint 2, e_rms, the peak
             requested |u_i| [N m], the number of grid samples with a requested torque

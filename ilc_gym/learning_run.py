@@ -40,6 +40,9 @@ class LearningRun:
         n_runs: B, the number of independent runs.
         noise: allocate the measurement-noise buffer ``noise`` (B, n, 4); without it
             the kernels see "no noise".
+        record: keep each trial's trajectories ``q``, ``y`` and ``tau``. Without it
+            they have length 0 and the kernels skip writing them (``stats``, ``u`` and
+            ``status`` are the same bit for bit): the tuners read only the stats.
 
     Per-run inputs (write rows to change one run; they persist across trials):
     ``pt``, ``pe`` (B, 12) plant and model kernel vectors, ``x0`` (B, 4) initial
@@ -54,7 +57,9 @@ class LearningRun:
     hold a partly updated feedforward): the run must be reset before it is used again.
     """
 
-    def __init__(self, sim: ILCSimulator, n_runs: int = 1, *, noise: bool = False) -> None:
+    def __init__(
+        self, sim: ILCSimulator, n_runs: int = 1, *, noise: bool = False, record: bool = True
+    ) -> None:
         if isinstance(n_runs, bool) or not isinstance(n_runs, (int, np.integer)) or n_runs < 1:
             raise ValueError(f"n_runs must be an integer >= 1, got {n_runs!r}")
         nb, n = int(n_runs), sim.n_samples
@@ -73,9 +78,11 @@ class LearningRun:
         m = 0 if self.digital else n
         self.w = np.zeros((nb, m, 2))
         self.w_next = np.zeros((nb, m, 2))
-        self.q = np.zeros((nb, n, 4))
-        self.y = np.zeros((nb, n if self.digital else 0, 2))
-        self.tau = np.zeros((nb, n if self.digital else 0, 2))
+        self.record = bool(record)
+        nr = n if self.record else 0
+        self.q = np.zeros((nb, nr, 4))
+        self.y = np.zeros((nb, nr if self.digital else 0, 2))
+        self.tau = np.zeros((nb, nr if self.digital else 0, 2))
         self.stats = np.zeros((nb, kernel.N_STATS))
         self.status = np.zeros(nb, dtype=np.int64)
 
@@ -144,20 +151,26 @@ class RunGroup:
 
     _ROWS = ("pt", "pe", "x0", "ext", "offset", "stats", "status")
 
-    def __init__(self, sims: list[ILCSimulator], *, noise: bool = False) -> None:
+    def __init__(
+        self, sims: list[ILCSimulator], *, noise: bool = False, record: bool = True
+    ) -> None:
         if not sims:
             raise ValueError("RunGroup needs at least one simulator")
         nb = len(sims)
         self.n_runs = nb
         self.noise_on = bool(noise)
-        first = LearningRun(sims[0], 1, noise=self.noise_on)
+        self.record = bool(record)
+        first = self._new_run(sims[0])
         self.digital = first.digital
         for name in self._ROWS:
             a = getattr(first, name)
             setattr(self, name, np.zeros((nb, *a.shape[1:]), dtype=a.dtype))
         self.runs: list[LearningRun] = [first] * nb
         for i, sim in enumerate(sims):
-            self._bind(i, first if i == 0 else LearningRun(sim, 1, noise=self.noise_on))
+            self._bind(i, first if i == 0 else self._new_run(sim))
+
+    def _new_run(self, sim: ILCSimulator) -> LearningRun:
+        return LearningRun(sim, 1, noise=self.noise_on, record=self.record)
 
     def set_sim(self, i: int, sim: ILCSimulator) -> None:
         """Run ``i`` becomes a fresh run (u_0 = 0) of ``sim``; its rows take ``sim``'s
@@ -169,7 +182,7 @@ class RunGroup:
             self.x0[i], self.ext[i] = sim.x0, sim.ext
             self.offset[i] = 0.0
             return
-        self._bind(i, LearningRun(sim, 1, noise=self.noise_on))
+        self._bind(i, self._new_run(sim))
 
     def _bind(self, i: int, run: LearningRun) -> None:
         for name in self._ROWS:
@@ -188,7 +201,8 @@ class RunGroup:
 
     @property
     def q(self) -> list[np.ndarray]:
-        """Run i's true sampled state of the last trial (n_i, 4), as a list."""
+        """Run i's true sampled state of the last trial (n_i, 4) (or (0, 4) when not
+        recorded), as a list."""
         return [r.q[0] for r in self.runs]
 
     def reset(self, i: int | None = None) -> None:

@@ -145,8 +145,9 @@ class TT3000ILCVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 
         nb = self.num_envs
-        # the N learning runs: feedforward, trial buffers and per-run kernel inputs
-        self.run = core.make_run(nb)
+        # the N learning runs: feedforward, trial buffers and per-run kernel inputs; the
+        # trials' trajectories are kept only for render()
+        self.run = core.make_run(nb, record=render_mode is not None)
         self._gains = np.zeros((nb, 4))
         self._coords = np.zeros((nb, 4))
         self._obs = np.zeros((nb, OBS_DIM), np.float32)

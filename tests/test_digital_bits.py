@@ -174,3 +174,25 @@ def test_tanh_is_exactly_one_where_the_shortcut_skips_it():
         with np.errstate(all="ignore"):
             want = _libm_tanh(x / eps)
         assert _shapes_of(x, eps).tobytes() == want.tobytes(), eps
+
+
+@pytest.mark.parametrize("digital", [True, False])
+def test_runs_that_do_not_record_trajectories_give_the_same_bits(digital):
+    # record=False skips the kernels' writes of q (and of y, tau): the learning must not
+    # depend on them. Batched (with a diverging run) and single, 3 trials each.
+    from ilc_gym.simulator import ILCSimulator
+
+    sim = DigitalSimulator(sample_rate=250.0) if digital else ILCSimulator(n_samples=201)
+    gains = np.array([RIDGE, PAPER, WILD]) if digital else np.array([PAPER, WILD, PAPER])
+    for nb in (3, 1):
+        runs = [LearningRun(sim, nb, record=rec) for rec in (True, False)]
+        for r in runs:
+            r.offset[:] = OFFSETS[:nb]
+        for _ in range(3):
+            for r in runs:
+                r.trial(np.ascontiguousarray(gains[:nb]))
+            on, off = runs
+            for name in ("u", "stats", "status"):
+                assert getattr(on, name).tobytes() == getattr(off, name).tobytes(), (nb, name)
+        assert off.q.shape == (nb, 0, 4) and off.y.shape[1] == 0 and off.tau.shape[1] == 0
+        assert on.q.shape == (nb, sim.n_samples, 4) and np.any(on.q != 0.0)

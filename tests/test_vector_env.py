@@ -284,3 +284,18 @@ def test_vector_reset_picks_held_out_models_per_sub_env_and_noise_buffers_only_w
     assert venv.run.noise.shape == (2, 0, 4)  # no noise: the kernel's empty array
     noisy = TT3000ILCVectorEnv(num_envs=2, measurement_noise=[1e-4, 0.0], n_samples=101)
     assert noisy.run.noise.shape == (2, 101, 4)
+
+
+def test_envs_record_trajectories_only_to_render_them():
+    # without render_mode the kernels skip the trajectories (the scores are the same bits,
+    # tests/test_digital_bits.py); with it, render() draws the last trial's q
+    plain = TT3000ILCVectorEnv(num_envs=2, budget=3)
+    drawn = TT3000ILCVectorEnv(num_envs=2, render_mode="rgb_array", budget=3)
+    for venv in (plain, drawn):
+        venv.reset(seed=0)
+        out = venv.step(np.zeros((2, 4)))
+    assert plain.run.q.shape[1] == 0 and drawn.run.q.shape[1] == drawn.core.sim.n_samples
+    np.testing.assert_array_equal(plain.run.u, drawn.run.u)
+    assert np.any(drawn.run.q[0] != 0.0) and out[1].shape == (2,)
+    env = gym.make("TT3000DigitalILC-v0").unwrapped
+    assert env.run.q.shape[1] == 0 and env.run.y.shape[1] == 0
