@@ -166,6 +166,19 @@ def test_paper_gains_converge_and_rise_only_at_the_sensor_floor():
     assert (np.diff(ideal.run(PAPER_GAINS, 40).e_max) / count).max() < 0.1  # measured 0.03
 
 
+def test_paper_gains_are_monotone_within_two_counts_at_every_offset_with_a_tachometer():
+    # The alternative reading of issue 9's criterion, as an option of the task: with the
+    # velocity measured (velocity="ideal", a tachometer) instead of differenced from the
+    # encoder, the quantization noise the learning sees halves, and every one of the 16
+    # offsets stays monotone within 2 counts (measured: median 1.0, max 1.7 counts).
+    sim = DigitalSimulator(velocity="ideal")
+    _, res = _returns(sim, PAPER_GAINS)
+    rise = (np.diff(res.e_max, axis=1) / sim.resolution).max(axis=1)
+    assert np.all(np.abs(res.e_max[:, 0] - 0.0862) < 3e-4)
+    assert rise.max() < 2.0 and np.median(rise) < 1.5
+    assert np.all(res.e_max[:, -1] < 6 * sim.resolution)
+
+
 def test_good_gains_converge_monotone_within_one_encoder_count():
     sim = DigitalSimulator()
     _, res = _returns(sim, GOOD_GAINS)
