@@ -13,11 +13,12 @@ average and the share of CPU time the hypervisor stole from this VM while it ran
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import time
 from pathlib import Path
+
+from agents.jobstore import write_json_atomic
 
 KEYS = (
     "digital_one_trials_per_s",
@@ -78,10 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         out = {"config": {"runs": args.runs, "repeats": args.repeats, "cpus": os.cpu_count()},
                "runs": runs, "median": med}  # fmt: skip
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(out, indent=1) + "\n")
-        os.replace(tmp, args.json)
+        write_json_atomic(args.json, out)
     return 0
 
 

@@ -27,13 +27,14 @@ write of a per-item (6284, 2) array, about the trial's memory traffic per sample
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from agents.jobstore import write_json_atomic
 
 GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench_digital.RIDGE_GAINS
 N_TRIALS = 40
@@ -188,10 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         out = {"config": {k: getattr(args, k) for k in keys}
                | {"cpus": os.cpu_count(), "gains": GAINS, "trials_per_run": N_TRIALS},
                "rounds": rounds, "median": med, "ratios": ratios}  # fmt: skip
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(out, indent=1) + "\n")
-        os.replace(tmp, args.json)
+        write_json_atomic(args.json, out)
     return 0
 
 
