@@ -72,7 +72,15 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ilc_gym.kernel import STATUS_DIVERGED, STATUS_OK, _diverged, _scalars, _shapes, _terms
+from ilc_gym.kernel import (
+    STATUS_DIVERGED,
+    STATUS_OK,
+    _diverged,
+    _fetch_add,
+    _scalars,
+    _shapes,
+    _terms,
+)
 
 __all__ = ["N_CTL", "trial", "trial_batch"]
 
@@ -378,7 +386,7 @@ def trial(
     return STATUS_OK
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def trial_batch(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
     status,
@@ -388,10 +396,26 @@ def trial_batch(
     ``pt``, ``pe`` (B, 12), ``x0`` (B, 4), ``offset`` (B, 2), ``u`` (B, N, 2),
     ``gains`` (B, 4), ``ext`` (B, 8), ``noise`` (B, N, 4) or (B, 0, 4); ``traj`` and
     ``ctl`` are shared. Outputs ``y``, ``q_out``, ``tau``, ``u_next``, ``stats`` (B, N_STATS)
-    and ``status`` (B,).
+    and ``status`` (B,). The runs are handed out one at a time to the worker threads
+    (:func:`ilc_gym.kernel._fetch_add`); which thread runs which run changes no result.
     """
-    for b in prange(gains.shape[0]):
-        status[b] = trial(
-            pt[b], pe[b], traj, ctl, x0[b], offset[b], u[b], gains[b], bound, ext[b],
-            noise[b], y[b], q_out[b], tau[b], u_next[b], stats[b],
-        )  # fmt: skip
+    _trial_batch(
+        pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next,
+        stats, status, np.zeros(1, np.int64),
+    )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def _trial_batch(
+    pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
+    status, claimed,
+):  # fmt: skip
+    nb = gains.shape[0]
+    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
+        b = _fetch_add(claimed)
+        while b < nb:
+            status[b] = trial(
+                pt[b], pe[b], traj, ctl, x0[b], offset[b], u[b], gains[b], bound, ext[b],
+                noise[b], y[b], q_out[b], tau[b], u_next[b], stats[b],
+            )  # fmt: skip
+            b = _fetch_add(claimed)

@@ -34,7 +34,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 __all__ = ["NOMINAL_EXT", "N_STATS", "run_batch", "run_single", "trial", "trial_batch"]
 
@@ -435,26 +437,74 @@ def run_single(
     return -1
 
 
-@njit(cache=True, parallel=True)
+@intrinsic
+def _fetch_add(typingctx, counter):
+    """Atomically ``old = counter[0]; counter[0] += 1``; returns ``old`` (int64).
+
+    The work queue of the batched kernels. numba splits a ``prange`` into one block of
+    iterations per thread in advance, so with B equal runs the batch takes as long as
+    the slower thread's half; on a shared VM one vCPU often runs 20-50 % slower than
+    the other for seconds at a time. Instead, each iteration claims runs from the
+    queue until it is empty: a thread's first iteration drains it, side by side with
+    the other threads, and its remaining iterations find it empty at once. A slower
+    thread then takes fewer runs instead of holding up the batch.
+    ``monotonic`` ordering suffices: the counter only hands out indices, and the
+    results are published by the parallel region's closing barrier.
+
+    numba does not know that this call writes ``counter``, so it may move a plain read
+    of the counter across the ``prange`` loop. The counter is therefore allocated by
+    a (serial) caller and passed in, and nothing in the parallel function reads it
+    other than through this call.
+    """
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        zero = context.get_constant(types.intp, 0)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [zero])
+        one = context.get_constant(types.int64, 1)
+        return builder.atomic_rmw("add", ptr, one, "monotonic")
+
+    return types.int64(counter), codegen
+
+
+@njit(cache=True)
 def run_batch(
     pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at
 ):  # fmt: skip
     """``B`` independent learning runs in parallel (``schedules``: (B, n_trials, 4)).
 
     ``pt``/``pe`` are (B, 12) so that every run may have its own plant and model;
-    ``e_out`` is (B, n_trials, N_STATS) and ``diverged_at`` (B,) int64.
+    ``e_out`` is (B, n_trials, N_STATS) and ``diverged_at`` (B,) int64. The runs are
+    handed out one at a time to the worker threads (:func:`_fetch_add`).
     """
-    nb = schedules.shape[0]
-    n = u0.shape[0]
-    for b in prange(nb):
-        q_hist = np.empty((1, n, 4))
-        diverged_at[b] = run_single(
-            pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator, bound, ext,
-            e_out[b], q_hist,
-        )  # fmt: skip
+    _run_batch(
+        pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out,
+        diverged_at, np.zeros(1, np.int64),
+    )  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
+def _run_batch(
+    pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at,
+    claimed,
+):  # fmt: skip
+    nb = schedules.shape[0]
+    n = u0.shape[0]
+    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
+        b = _fetch_add(claimed)
+        while b < nb:
+            q_hist = np.empty((1, n, 4))
+            diverged_at[b] = run_single(
+                pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator, bound, ext,
+                e_out[b], q_hist,
+            )  # fmt: skip
+            b = _fetch_add(claimed)
+
+
+@njit(cache=True)
 def trial_batch(
     pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
     q_out, u_next, w_next, stats, status,
@@ -463,9 +513,26 @@ def trial_batch(
 
     ``x0`` is (B, 4) and ``ext`` (B, 8) so that runs may start from different initial
     states and carry different loads; ``noise`` is (B, n, 4) or (B, 0, 4) for none.
+    The runs are handed out one at a time to the worker threads (:func:`_fetch_add`);
+    which thread runs which run changes no result.
     """
-    for b in prange(gains.shape[0]):
-        status[b] = trial(
-            pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator, bound,
-            ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
-        )  # fmt: skip
+    _trial_batch(
+        pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
+        q_out, u_next, w_next, stats, status, np.zeros(1, np.int64),
+    )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def _trial_batch(
+    pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
+    q_out, u_next, w_next, stats, status, claimed,
+):  # fmt: skip
+    nb = gains.shape[0]
+    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
+        b = _fetch_add(claimed)
+        while b < nb:
+            status[b] = trial(
+                pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
+                bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
+            )  # fmt: skip
+            b = _fetch_add(claimed)
