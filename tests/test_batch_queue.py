@@ -34,13 +34,20 @@ def _drain(n, hits, owner, cost, claimed):
             b = _fetch_add(claimed)
 
 
-def test_every_item_is_claimed_exactly_once():
+@pytest.mark.parametrize("threads", [1, None])
+def test_every_item_is_claimed_exactly_once(threads):
     n = 20_000
     hits = np.zeros(n, np.int64)
     owner = np.full(n, -1, np.int64)
     claimed = np.zeros(1, np.int64)
-    _drain(n, hits, owner, np.zeros(n, np.int64), claimed)
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
+    try:
+        _drain(n, hits, owner, np.zeros(n, np.int64), claimed)
+    finally:
+        numba.set_num_threads(before)
     assert np.all(hits == 1)
+    assert len(set(owner.tolist())) <= (threads or numba.config.NUMBA_NUM_THREADS)
     # every one of the n iterations ends on one claim past the end: n + n in total
     assert claimed[0] == 2 * n
 
