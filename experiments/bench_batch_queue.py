@@ -25,6 +25,7 @@ import argparse
 import os
 import statistics
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ from numba import njit, prange
 
 from agents.jobstore import write_json_atomic
 from ilc_gym import digital_kernel
+from ilc_gym.bench import median_ratio, rotating_rounds
 from ilc_gym.digital import DigitalSimulator
 from ilc_gym.learning_run import LearningRun
 
@@ -95,22 +97,15 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--rounds must be >= 1, --seconds > 0 and --batch >= 2")
     for case in CASES:
         _rate(case, args.batch, 0.2)  # compile everything first
-    rounds: list[dict[str, float]] = []
-    for i in range(args.rounds):
-        order = CASES[i % 3 :] + CASES[: i % 3]
-        load0 = os.getloadavg()[0]
-        r = {case: _rate(case, args.batch, args.seconds) for case in order}
-        r["load_before"] = load0
-        rounds.append(r)
-        print(f"round {i + 1}/{args.rounds} (load {load0:.2f}): single {r['single']:.0f}, "
-              f"fixed {r['fixed']:.0f}, queue {r['queue']:.0f} trials/s", flush=True)  # fmt: skip
-    med = {case: statistics.median(r[case] for r in rounds) for case in CASES}
+    rounds, med = rotating_rounds({case: partial(_rate, case, args.batch, args.seconds)
+                                   for case in CASES}, args.rounds)  # fmt: skip
+    queue_over_fixed = [r["queue"] / r["fixed"] for r in rounds]
     ratios = {
-        "fixed_over_single": statistics.median(r["fixed"] / r["single"] for r in rounds),
-        "queue_over_single": statistics.median(r["queue"] / r["single"] for r in rounds),
-        "queue_over_fixed": statistics.median(r["queue"] / r["fixed"] for r in rounds),
-        "queue_over_fixed_min": min(r["queue"] / r["fixed"] for r in rounds),
-        "queue_over_fixed_max": max(r["queue"] / r["fixed"] for r in rounds),
+        "fixed_over_single": median_ratio(rounds, "fixed", "single"),
+        "queue_over_single": median_ratio(rounds, "queue", "single"),
+        "queue_over_fixed": statistics.median(queue_over_fixed),
+        "queue_over_fixed_min": min(queue_over_fixed),
+        "queue_over_fixed_max": max(queue_over_fixed),
     }
     print(f"median of {args.rounds}: single {med['single']:.0f}, fixed {med['fixed']:.0f}, "
           f"queue {med['queue']:.0f} trials/s; fixed/single {ratios['fixed_over_single']:.2f}, "

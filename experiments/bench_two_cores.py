@@ -28,13 +28,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 from agents.jobstore import write_json_atomic
+from ilc_gym.bench import median_ratio, rotating_rounds
 
 GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench_digital.RIDGE_GAINS
 N_TRIALS = 40
@@ -162,22 +162,12 @@ def main(argv: list[str] | None = None) -> int:
         "pair": lambda: sum(_rates(2, 1, args.seconds, args.lead, args.work)),
         "batched": lambda: _rates(1, args.batch, args.seconds, args.lead, args.work)[0],
     }
-    names = list(cases)
     unit = "trials" if args.work == "trial" else "items"
-    rounds: list[dict[str, float]] = []
-    for i in range(args.rounds):
-        order = names[i % 3 :] + names[: i % 3]
-        load0 = os.getloadavg()[0]
-        r = {name: cases[name]() for name in order}
-        r["load_before"] = load0
-        rounds.append(r)
-        print(f"round {i + 1}/{args.rounds} (load {load0:.2f}): alone {r['alone']:.0f}, pair "
-              f"{r['pair']:.0f}, batched {r['batched']:.0f} {unit}/s", flush=True)  # fmt: skip
-    med = {name: statistics.median(r[name] for r in rounds) for name in names}
+    rounds, med = rotating_rounds(cases, args.rounds, unit)
     ratios = {
-        "pair_over_alone": statistics.median(r["pair"] / r["alone"] for r in rounds),
-        "batched_over_alone": statistics.median(r["batched"] / r["alone"] for r in rounds),
-        "batched_over_pair": statistics.median(r["batched"] / r["pair"] for r in rounds),
+        "pair_over_alone": median_ratio(rounds, "pair", "alone"),
+        "batched_over_alone": median_ratio(rounds, "batched", "alone"),
+        "batched_over_pair": median_ratio(rounds, "batched", "pair"),
     }
     print(f"median of {args.rounds}: alone {med['alone']:.0f}, pair {med['pair']:.0f}, "
           f"batched {med['batched']:.0f} {unit}/s; pair/alone {ratios['pair_over_alone']:.2f}, "

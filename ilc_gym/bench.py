@@ -34,7 +34,15 @@ from ilc_gym.cli_common import Parser, UsageError, writable_file
 from ilc_gym.gains import PAPER_GAINS
 from ilc_gym.simulator import DEFAULT_FRICTION_EPS, DEFAULT_N_SAMPLES, ILCSimulator, run_ilc
 
-__all__ = ["DEFAULT_PROBE", "BenchConfig", "bench_simulator", "load_probe", "main"]
+__all__ = [
+    "DEFAULT_PROBE",
+    "BenchConfig",
+    "bench_simulator",
+    "load_probe",
+    "main",
+    "median_ratio",
+    "rotating_rounds",
+]
 
 #: The speed probe of issue 9, in the shared folder next to the repository.
 DEFAULT_PROBE = str(Path(__file__).resolve().parents[2] / "shared" / "bench" / "probe_rk4.py")
@@ -78,6 +86,33 @@ def _interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> 
             fn()
             times[key].append(time.perf_counter() - t0)
     return {k: statistics.median(v) for k, v in times.items()}
+
+
+def rotating_rounds(
+    cases: dict[str, Callable[[], float]], n_rounds: int, unit: str = "trials"
+) -> tuple[list[dict[str, float]], dict[str, float]]:
+    """Rates of every case once per round, the order rotated by one each round.
+
+    Each case returns a rate (``unit``/s). Each round also records the load average
+    before it (``load_before``) and prints one line. Returns the rounds and the median
+    rate of each case over them.
+    """
+    names = list(cases)
+    rounds: list[dict[str, float]] = []
+    for i in range(n_rounds):
+        k = i % len(names)
+        load0 = os.getloadavg()[0]
+        r = {name: cases[name]() for name in names[k:] + names[:k]}
+        r["load_before"] = load0
+        rounds.append(r)
+        rates = ", ".join(f"{name} {r[name]:.0f}" for name in names)
+        print(f"round {i + 1}/{n_rounds} (load {load0:.2f}): {rates} {unit}/s", flush=True)
+    return rounds, {name: statistics.median(r[name] for r in rounds) for name in names}
+
+
+def median_ratio(rounds: list[dict[str, float]], num: str, den: str) -> float:
+    """The median over the rounds of each round's ``num / den``."""
+    return statistics.median(r[num] / r[den] for r in rounds)
 
 
 def load_probe(path: str) -> ModuleType | None:
