@@ -8,13 +8,22 @@ average and the share of CPU time the hypervisor stole from this VM while it ran
 
     PYTHONPATH=. python experiments/bench_digital_runs.py --runs 5 --repeats 11 \
         --json experiments/results/bench_digital_runs.json
+
+``--pool`` runs nothing: it reads series written by ``--json`` (of the same code) and
+reports each series' medians and the median over all their runs pooled, with how many
+runs meet each target:
+
+    python experiments/bench_digital_runs.py --pool \
+        experiments/results/bench_digital_runs_session4*.json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
 import time
 from pathlib import Path
 
@@ -30,6 +39,65 @@ KEYS = (
     "env_steps_per_s",
     "vec_env_steps_per_s",
 )
+
+
+#: issue 9's targets: (key, bound, True if the value must be at least the bound)
+TARGETS = (
+    ("digital_one_trials_per_s", 800.0, True),
+    ("digital_batch_trials_per_s", 1600.0, True),
+    ("env_overhead", 0.15, False),
+    ("vec_env_overhead", 0.15, False),
+)
+
+
+def pool(paths: list[Path]) -> dict:
+    """Each series' medians and the medians over all their runs pooled, per target.
+
+    Returns ``{"series": [{"path", "runs", key: median}], "pooled": {key: {"median",
+    "runs", "meeting"}}}``, where ``meeting`` counts the runs that meet the target.
+    """
+    series, runs = [], []
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        rs = data["runs"]
+        if not rs:
+            raise ValueError(f"--pool: {path} holds no runs")
+        runs.extend(rs)
+        medians = {k: statistics.median(r[k] for r in rs) for k, _, _ in TARGETS}
+        series.append({"path": str(path), "runs": len(rs), **medians})
+    pooled = {}
+    for key, bound, at_least in TARGETS:
+        vals = [r[key] for r in runs]
+        meeting = sum((v >= bound) if at_least else (v <= bound) for v in vals)
+        pooled[key] = {"median": statistics.median(vals), "runs": len(vals), "meeting": meeting}
+    return {"series": series, "pooled": pooled}
+
+
+def _print_pool(out: dict) -> None:
+    for s in out["series"]:
+        print(f"{s['path']}: {s['runs']} runs, medians one "
+              f"{s['digital_one_trials_per_s']:.0f}, batched "
+              f"{s['digital_batch_trials_per_s']:.0f} trials/s, env overhead "
+              f"{100 * s['env_overhead']:.1f} %, vec env "
+              f"{100 * s['vec_env_overhead']:.1f} %")  # fmt: skip
+    for key, bound, at_least in TARGETS:
+        p = out["pooled"][key]
+        scale, unit = (100.0, " %") if "overhead" in key else (1.0, "")
+        print(f"pooled {key}: median {scale * p['median']:.1f}{unit} over {p['runs']} runs; "
+              f"{p['meeting']} of {p['runs']} {'>=' if at_least else '<='} "
+              f"{scale * bound:g}{unit}")  # fmt: skip
+
+
+def _commit() -> str | None:
+    """The checkout's git commit (None outside a git checkout): series of the same code
+    can be pooled, series of different code cannot."""
+    try:
+        here = Path(__file__).resolve().parent
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=here, timeout=10, check=False)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
 
 
 def _cpu_times() -> tuple[int, int]:
@@ -50,7 +118,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=11, help="timed repeats per run (default 11)")
     p.add_argument("--pause", type=float, default=5.0, help="seconds between runs (default 5)")
     p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    p.add_argument("--pool", type=Path, nargs="+", default=None, metavar="JSON",
+                   help="run nothing: pool series written by --json and report them")  # fmt: skip
     args = p.parse_args(argv)
+    if args.pool is not None:
+        try:
+            out = pool(args.pool)
+        except (OSError, ValueError, KeyError) as exc:
+            p.error(f"--pool: {exc}")
+        _print_pool(out)
+        if args.json is not None:
+            write_json_atomic(args.json, out)
+        return 0
     if args.runs < 1 or args.repeats < 1:
         p.error("--runs and --repeats must be >= 1")
     from ilc_gym.bench_digital import bench_digital
@@ -77,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{100 * med['env_overhead']:.1f} %, "
           f"vec env {100 * med['vec_env_overhead']:.1f} %")  # fmt: skip
     if args.json is not None:
-        out = {"config": {"runs": args.runs, "repeats": args.repeats, "cpus": os.cpu_count()},
+        out = {"config": {"runs": args.runs, "repeats": args.repeats, "cpus": os.cpu_count(),
+                          "commit": _commit()},
                "runs": runs, "median": med}  # fmt: skip
         write_json_atomic(args.json, out)
     return 0
