@@ -13,6 +13,11 @@ before timing starts. Rates are trials/s of wall time:
 - ``ILCSimulator.run``: one learning run on one core;
 - ``ILCSimulator.run_batch``: ``batch`` runs on all cores;
 - the scipy ``solve_ivp`` reference, timed apart (seconds per trial).
+
+``--digital`` adds the sampled-data task (:func:`ilc_gym.bench_digital.bench_digital`):
+its kernel for one run and batched, its env and vector env, the continuous kernel on
+the same sample grid (cost per sample against cost per grid step), and
+``--reference-trials`` trials of its own scipy reference (about 4 s each).
 """
 
 from __future__ import annotations
@@ -155,18 +160,23 @@ def bench_simulator(cfg: BenchConfig) -> dict[str, float]:
     sim.run(gains, 2)  # compile
     sim.run_batch(batch_gains[:2], 2)
     med = _interleaved_medians(fns, cfg.repeats)
-    u = sim.zero_feedforward()
-    t_ref = _median_time(lambda: reference_trial(sim, u, u, gains), cfg.reference_trials)
     single = nt / med["single"]
     batched = cfg.batch * nt / med["batched"]
-    ref = 1.0 / t_ref
     out |= {
         "kernel_single_trials_per_s": single,
         "kernel_batched_trials_per_s": batched,
         "run_ilc_trials_per_s": nt / med["run_ilc"],
-        "reference_trials_per_s": ref,
-        "single_over_reference": single / ref,
-        "batched_over_reference": batched / ref,
+    }
+    if cfg.reference_trials > 0:  # --reference-trials 0 skips the reference's rows
+        u = sim.zero_feedforward()
+        t_ref = _median_time(lambda: reference_trial(sim, u, u, gains), cfg.reference_trials)
+        ref = 1.0 / t_ref
+        out |= {
+            "reference_trials_per_s": ref,
+            "single_over_reference": single / ref,
+            "batched_over_reference": batched / ref,
+        }
+    out |= {
         "batched_over_single": batched / single,
         "kernel_trial_us": 1e6 / single,
         "kernel_grid_step_ns": 1e9 / (single * (cfg.n_samples - 1)),
@@ -190,8 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n-trials", type=int, default=d.n_trials, help="trials per run")
     parser.add_argument("--batch", type=int, default=d.batch, help="runs per batched call")
     parser.add_argument("--repeats", type=int, default=d.repeats, help="timed repeats")
-    parser.add_argument("--reference-trials", type=int, default=d.reference_trials)
-    parser.add_argument("--friction", choices=("sign", "tanh"), default=d.friction)
+    parser.add_argument("--reference-trials", type=int, default=d.reference_trials,
+                        help="trials timed on the scipy reference(s) (0: skip)")  # fmt: skip
+    parser.add_argument("--friction", choices=("sign", "tanh"), default=d.friction,
+                        help="Coulomb law of the continuous kernel's set-up")  # fmt: skip
     parser.add_argument("--probe", default=d.probe, help="probe_rk4.py path ('' to skip)")
     parser.add_argument("--no-env", action="store_true", help="skip the env-layer benchmark")
     parser.add_argument("--digital", action="store_true", help="also the sampled-data task")
@@ -223,7 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     if ns.digital:
         from ilc_gym.bench_digital import bench_digital
 
-        out["digital"] = bench_digital(repeats=cfg.repeats, n_trials=cfg.n_trials, batch=cfg.batch)
+        out["digital"] = bench_digital(
+            repeats=cfg.repeats, n_trials=cfg.n_trials, batch=cfg.batch,
+            reference_trials=cfg.reference_trials,
+        )  # fmt: skip
     for section in ("simulator", "env", "digital"):
         if section in out:
             print(f"== {section}")
