@@ -11,6 +11,8 @@ each seed draws its own encoder offset) at:
 
 It writes ``sensitivity.json`` and ``sensitivity.md`` (mean return, its standard error
 over seeds, and the change from the given gains in units of that standard error).
+``--env-kwargs`` scores a variant of the env (e.g. ``'{"velocity": "ideal"}'``, the
+digital task with a tachometer); the files record it.
 """
 
 from __future__ import annotations
@@ -99,9 +101,13 @@ def sensitivity_table(
     return out
 
 
-def _markdown(rows: list[dict[str, Any]], env_id: str, n_seeds: int) -> str:
+def _markdown(
+    rows: list[dict[str, Any]], env_id: str, n_seeds: int, env_kwargs: dict[str, Any]
+) -> str:
+    variant = f" with env kwargs `{json.dumps(env_kwargs)}`" if env_kwargs else ""
     lines = [
-        f"Return of constant gains on `{env_id}`, {n_seeds} seeds (one episode each; mean ± "
+        f"Return of constant gains on `{env_id}`{variant}, {n_seeds} seeds (one episode "
+        "each; mean ± "
         "standard error; Δ is the change from the best gains ± its paired standard error, "
         "the rows sharing their seeds, and Δ/σ that change in those standard errors).",
         "",
@@ -119,6 +125,26 @@ def _markdown(rows: list[dict[str, Any]], env_id: str, n_seeds: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _env_kwargs(p: Parser, env_id: str, text: str) -> dict[str, Any]:
+    """``--env-kwargs`` parsed and checked by building the env once (errors name it)."""
+    from agents.presets import check_env_kwargs, resolve_env_kwargs
+
+    try:
+        extra = json.loads(text)
+    except json.JSONDecodeError as exc:
+        p.error(f"--env-kwargs: not valid JSON ({exc})")
+    if not isinstance(extra, dict):
+        p.error(f"--env-kwargs: must be a JSON object, got {type(extra).__name__}")
+    if "env_id" in extra:
+        p.error("--env-kwargs: give the env with --env-id, not as a kwarg")
+    try:
+        resolve_env_kwargs(None, {"env_id": env_id, **extra})
+        check_env_kwargs({"env_id": env_id, **extra})
+    except (ValueError, TypeError) as exc:
+        p.error(f"--env-kwargs: {exc}")
+    return extra
+
+
 def main(argv: list[str] | None = None) -> int:
     p = Parser(
         prog="ilc-gym sensitivity",
@@ -128,14 +154,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--env-id", default="TT3000DigitalILC-v0", help="registered env id")
     p.add_argument("--gains", type=float, nargs=4, required=True, metavar=("KP", "KV", "LP", "LV"))
     p.add_argument("--seeds", type=int, default=16, help="episodes (seeds 0 .. N-1)")
+    p.add_argument(
+        "--env-kwargs", default="{}",
+        help='JSON object of env kwargs, e.g. \'{"velocity": "ideal"}\' (the env is --env-id)',
+    )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="output folder")
     a = p.parse_args(argv)
     if a.seeds < 2:
         p.error("--seeds must be >= 2 (a standard error needs two episodes)")
-    rows = sensitivity_table(a.env_id, tuple(a.gains), list(range(a.seeds)))
+    env_kwargs = _env_kwargs(p, a.env_id, a.env_kwargs)
+    rows = sensitivity_table(a.env_id, tuple(a.gains), list(range(a.seeds)), env_kwargs)
     a.out.mkdir(parents=True, exist_ok=True)
-    payload = {"env_id": a.env_id, "seeds": a.seeds, "rows": rows}
-    md = _markdown(rows, a.env_id, a.seeds)
+    payload = {"env_id": a.env_id, "env_kwargs": env_kwargs, "seeds": a.seeds, "rows": rows}
+    md = _markdown(rows, a.env_id, a.seeds, env_kwargs)
     # each file appears whole or not at all (temp file + rename)
     atomic_write_text(a.out / "sensitivity.json", json.dumps(payload, indent=1) + "\n")
     atomic_write_text(a.out / "sensitivity.md", md)

@@ -27,6 +27,10 @@ def _cmp(*extra: str, out: str = "{out}") -> list[str]:
             "--env-kwargs", ENV, "--out", out, *extra]  # fmt: skip
 
 
+def _sens(*extra: str) -> list[str]:
+    return ["sensitivity", "--gains", "1", "8", "2", "8", "--out", "{out}", *extra]
+
+
 BAD_CALLS = [
     # ilc-gym run
     (["run", "--trials", "0"], "--trials"),
@@ -44,6 +48,11 @@ BAD_CALLS = [
     (["run", "--trials", "2", "--json", "/proc/x/out.json"], "--json"),
     (["run", "--trials", "2", "--json", ""], "--json"),
     (["run", "--trials", "2", "--json", "{tmp}"], "--json"),
+    # ilc-gym sensitivity
+    (_sens("--seeds", "1"), "--seeds"),
+    (_sens("--env-kwargs", "{"), "--env-kwargs"),
+    (_sens("--env-kwargs", '{"velocty": "ideal"}'), "--env-kwargs"),
+    (_sens("--env-kwargs", '{"env_id": "TT3000ILC-v0"}'), "--env-kwargs"),
     # ilc-gym bench
     (["bench", "--repeats", "0"], "--repeats"),
     (["bench", "--batch", "0"], "--batch"),

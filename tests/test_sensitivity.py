@@ -42,3 +42,20 @@ def test_a_deterministic_env_gives_no_standard_error_ratio_instead_of_inf():
     assert all(r["sem"] == 0.0 for r in rows)
     assert all(r["delta_in_sem"] is None for r in rows[1:])
     assert all(np.isfinite(r["mean"]) and np.isfinite(r["delta"]) for r in rows)
+
+
+def test_cli_scores_an_env_variant_and_records_it(tmp_path):
+    # --env-kwargs reaches the env: the tachometer variant's returns differ from the
+    # default task's on the same seeds, and both files name the variant
+    from agents.sensitivity import main
+
+    variant = {"velocity": "ideal"}
+    gains = ["3700", "107", "4000", "43"]
+    assert main(["--gains", *gains, "--seeds", "2", "--env-kwargs", json.dumps(variant),
+                 "--out", str(tmp_path / "v")]) == 0  # fmt: skip
+    assert main(["--gains", *gains, "--seeds", "2", "--out", str(tmp_path / "d")]) == 0
+    v = json.loads((tmp_path / "v" / "sensitivity.json").read_text())
+    d = json.loads((tmp_path / "d" / "sensitivity.json").read_text())
+    assert v["env_kwargs"] == variant and d["env_kwargs"] == {}
+    assert v["rows"][0]["mean"] != d["rows"][0]["mean"]
+    assert '{"velocity": "ideal"}' in (tmp_path / "v" / "sensitivity.md").read_text()
