@@ -59,3 +59,18 @@ def test_cli_scores_an_env_variant_and_records_it(tmp_path):
     assert v["env_kwargs"] == variant and d["env_kwargs"] == {}
     assert v["rows"][0]["mean"] != d["rows"][0]["mean"]
     assert '{"velocity": "ideal"}' in (tmp_path / "v" / "sensitivity.md").read_text()
+
+
+def test_with_a_tachometer_doubling_kv_pays_where_on_the_default_task_it_costs():
+    # Why the digital task keeps its differenced-encoder velocity (README): that noise is
+    # what bounds Kv. At the committed best gains, over 64 seeds (paired, the same encoder
+    # offsets), Kv x 2 loses on the default task (measured -4.3, -12.5 sigma) and gains
+    # with a tachometer (measured +1.55, +5.0 sigma).
+    best = json.loads((RESULTS / "sensitivity.json").read_text())["rows"][0]["gains"]
+    rows = np.array([best, [best[0], 2 * best[1], best[2], best[3]]], dtype=np.float64)
+    seeds = list(range(64))
+    for kwargs, sign in (({}, -1.0), ({"velocity": "ideal"}, 1.0)):
+        r = constant_gain_returns("TT3000DigitalILC-v0", rows, seeds, kwargs)
+        d = r[1] - r[0]
+        z = d.mean() / (d.std(ddof=1) / np.sqrt(d.size))
+        assert sign * z > 2.0, (kwargs, z)
