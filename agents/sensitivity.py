@@ -107,9 +107,9 @@ def _markdown(
     variant = f" with env kwargs `{json.dumps(env_kwargs)}`" if env_kwargs else ""
     lines = [
         f"Return of constant gains on `{env_id}`{variant}, {n_seeds} seeds (one episode "
-        "each; mean ± "
-        "standard error; Δ is the change from the best gains ± its paired standard error, "
-        "the rows sharing their seeds, and Δ/σ that change in those standard errors).",
+        "each; mean ± standard error; Δ is the change from the best gains ± its paired "
+        "standard error, the rows sharing their seeds, and Δ/σ that change in those "
+        "standard errors).",
         "",
         "| setting | Kp, Kv, Lp, Lv | return | Δ | Δ/σ |",
         "|---|---|---|---|---|",
