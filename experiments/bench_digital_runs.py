@@ -7,14 +7,15 @@ average and the share of CPU time the hypervisor stole from this VM while it ran
 (``/proc/stat``), so that a slow run can be told from a slow kernel.
 
     PYTHONPATH=. python experiments/bench_digital_runs.py --runs 5 --repeats 11 \
-        --json experiments/results/bench_digital_runs.json
+        --json experiments/results/bench_digital_runs/series_1.json
 
 ``--pool`` runs nothing: it reads series written by ``--json`` (of the same code) and
 reports each series' medians and the median over all their runs pooled, with how many
 runs meet each target:
 
     python experiments/bench_digital_runs.py --pool \
-        experiments/results/bench_digital_runs_session4*.json
+        experiments/results/bench_digital_runs/series_*.json \
+        --json experiments/results/bench_digital_runs/pooled.json
 """
 
 from __future__ import annotations
