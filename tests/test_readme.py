@@ -1,22 +1,172 @@
-"""The README's Python example runs as written (examples that run, in CI)."""
+"""The README is a user's README whose every example, command, link and number holds.
 
+Its Python runs as written, its two set-up commands are the ones CI runs, every
+``ilc-gym`` command and option in it exists, its tables name the registered envs and
+the CLI's tuners, its links resolve, and each headline number is in a committed result.
+"""
+
+import contextlib
+import io
 import re
+import shlex
+from importlib.metadata import entry_points, metadata
 from pathlib import Path
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ilc_gym
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+TEXT = README.read_text()
+RESULTS = ROOT / "experiments" / "results"
+SETUP_PREFIX = 'python3 -m venv .venv && .venv/bin/pip install -e ".['
+TEST_COMMAND = (
+    'python3 -m venv .venv && .venv/bin/pip install -e ".[dev]" -c constraints.txt'
+    " && .venv/bin/python -m pytest -n 2"
+)
 
 
-def test_readme_python_blocks_run():
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks, "README has no python example"
-    for code in blocks:
-        namespace: dict = {}
-        exec(compile(code, str(README), "exec"), namespace)
-    res = namespace["res"]
-    assert res.e_max[-1] < 1e-5 and not res.diverged
-    # the env maps float32 actions to gains, so its gains differ from (1, 8, 2, 8) by ~1e-7
-    assert abs(namespace["info"]["e_max"] - res.e_max[-1]) < 1e-3 * res.e_max[-1]
-    # the paper's gains converge monotonically down to the floor (tolerant flag), though
-    # e_l^max wiggles there by ~1e-7..1e-6 rad (the strict flag sees those)
-    assert namespace["info"]["monotone"] is True
-    assert namespace["info"]["monotone_strict"] is False
+def _blocks(lang: str, text: str = TEXT) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", text, flags=re.S)
+
+
+def _section(title: str) -> str:
+    m = re.search(rf"^## {re.escape(title)}\n(.*?)(?=^## |\Z)", TEXT, flags=re.S | re.M)
+    assert m, f"README has no section {title!r}"
+    return m.group(1)
+
+
+def _table_first_column(section: str) -> list[str]:
+    rows = [line for line in _section(section).splitlines() if line.startswith("| `")]
+    return [name for row in rows for name in re.findall(r"`([^`]+)`", row.split("|")[1])]
+
+
+def _cli_help(argv: list[str]) -> str:
+    """``ilc-gym ARGV --help`` through the installed console script, in this process."""
+    (ep,) = entry_points(group="console_scripts", name="ilc-gym")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.suppress(SystemExit):
+        ep.load()([*argv, "--help"])
+    return buf.getvalue()
+
+
+def test_the_readme_is_short_and_speaks_of_no_development_history():
+    assert len(TEXT.splitlines()) <= 200
+    for word in (r"\bsession", r"\bissue\b", r"#\d+\b", r"\bday \d", r"\btoday\b"):
+        assert not re.search(word, TEXT, flags=re.I), word
+
+
+def test_the_python_example_runs_and_shows_what_it_says():
+    (code,) = _blocks("python")
+    ns: dict = {}
+    exec(compile(code, str(README), "exec"), ns)
+    info, result = ns["info"], ns["result"]
+    # the paper's gains converge on the digital task: 0.086 rad at trial 0 to ~1e-4 rad
+    assert 1e-5 < info["e_max"] < 1e-3 and not info["diverged"]
+    assert ns["truncated"] is True and ns["terminated"] is False
+    assert -60 < ns["episode_return"] < -30
+    assert np.shape(result.gains) == (4,) and 0 < result.trials_spent <= 400
+
+
+def test_the_two_setup_commands_install_and_the_test_one_is_what_ci_runs():
+    commands = _blocks("bash", _section("Set up"))
+    assert len(commands) == 2 and all(c.count("\n") == 1 for c in commands)
+    main_job, tests = (c.strip() for c in commands)
+    assert tests == TEST_COMMAND
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert TEST_COMMAND in ci, ".ci/run must run the README's test command verbatim"
+    extras = metadata("ilc-gym").get_all("Provides-Extra")
+    for cmd in (main_job, tests):
+        assert cmd.startswith(SETUP_PREFIX)
+        assert cmd[len(SETUP_PREFIX) :].split("]")[0] in extras
+    assert " && .venv/bin/ilc-gym " in main_job
+
+
+def _ilc_gym_commands() -> list[list[str]]:
+    found = []
+    for block in _blocks("bash"):
+        for part in block.replace("\\\n", " ").replace("&&", "\n").splitlines():
+            words = shlex.split(part.strip())
+            if words and Path(words[0]).name == "ilc-gym":
+                found.append(words[1:])
+    return found
+
+
+def test_every_ilc_gym_command_and_option_in_the_readme_exists():
+    commands = _ilc_gym_commands()
+    assert len(commands) >= 2
+    for argv in commands:
+        help_text = _cli_help(argv[:1])
+        assert f"ilc-gym {argv[0]}" in help_text, argv
+        for opt in (w for w in argv[1:] if w.startswith("--")):
+            assert re.search(rf"(?<![\w-]){re.escape(opt)}(?![\w-])", help_text), (argv, opt)
+
+
+def test_the_env_table_lists_every_registered_env():
+    listed = _table_first_column("Environments")
+    registered = [k for k, s in gym.registry.items() if str(s.entry_point).startswith("ilc_gym")]
+    assert sorted(listed) == sorted(registered) == sorted(ilc_gym.ENV_IDS)
+    assert listed[0] == "TT3000DigitalILC-v0"  # the benchmark comes first
+
+
+def test_the_tuner_table_names_the_cli_methods():
+    listed = _table_first_column("Tuners")
+    choices = re.search(r"--method \{([^}]*)\}", _cli_help(["tune"])).group(1).split(",")
+    assert sorted(listed) == sorted(choices)
+
+
+@pytest.mark.parametrize("link", re.findall(r"\]\((?!https?://)([^)#]+)\)", TEXT))
+def test_every_relative_link_resolves(link):
+    assert (ROOT / link).exists(), link
+
+
+# Each headline number of the README, and where the committed results hold it: a part of
+# STUDY.md (the study's generated index) or a results file.
+CLAIMS = [
+    ("CMA-ES returns -11.0 [-11.4, -10.9]", "ladder-digital",
+     r"\| optuna-cmaes \|.*\| -11\.0 \[-11\.4, -10\.9\] \| 5400 \(5/5 seeds\)"),
+    ("TPE -11.5 [-13.2, -10.8]", "ladder-digital",
+     r"\| optuna-tpe \|.*\| -11\.5 \[-13\.2, -10\.8\] \|"),
+    ("PPO's barely trained policy plays it (-13.4)", "ladder-digital",
+     r"\| ppo \| -13\.4 \[[^]]*\] \| -13\.4 \["),
+    ("(-107.0 at 20,000 trials)", "ladder-digital",
+     r"\| ppo \|.*\| -107\.0 \[[^]]*\] \| > 20000"),
+    ("every gain about 100:\n  -14.0", "digital/sensitivity.md",
+     r"\| centre \(action 0\) \| 99\.9, 99\.9, 99\.9, 99\.9 \| -13\.96 "),
+    ("returns -12.9 from 5,000 trials on in every seed", "ladder-v0",
+     r"\| heuristic \|[^|]*\|[^|]*\| -12\.9 \[-12\.9, -12\.9\] \| -12\.9 \[-12\.9, -12\.9\] \|"),
+    ("the best run of any method (-12.5)", "ladder-v0", r"Best known return -12\.5\d"),
+]  # fmt: skip
+
+
+def _source(where: str) -> str:
+    if "." in where:
+        return (RESULTS / where).read_text()
+    study = (RESULTS / "STUDY.md").read_text()
+    m = re.search(rf"^## `{re.escape(where)}`.*?(?=^## |\Z)", study, flags=re.S | re.M)
+    assert m, f"STUDY.md has no part {where!r}"
+    return m.group(0)
+
+
+@pytest.mark.parametrize(("quoted", "where", "pattern"), CLAIMS)
+def test_each_headline_number_is_in_a_committed_result(quoted, where, pattern):
+    assert quoted in TEXT
+    assert re.search(pattern, _source(where), flags=re.M), (where, pattern)
+
+
+def test_only_cmaes_and_tpe_reach_the_target_on_the_benchmark():
+    assert "no other method reaches the target" in TEXT
+    rows = [r.split("|") for r in _source("ladder-digital").splitlines() if r.startswith("| ")]
+    at_target = {r[1].strip() for r in rows[1:] if not r[-3].strip().startswith(">")}
+    assert rows[0][-3].strip().startswith("trials to target")
+    assert at_target == {"optuna-tpe", "optuna-cmaes"}
+
+
+def test_the_figure_is_committed_and_made_from_the_ladders():
+    png = RESULTS / "best_so_far.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    script = (ROOT / "experiments" / "plot_headline.py").read_text()
+    assert "ladder_digital" in script and "ladder_v0" in script

@@ -1,4 +1,7 @@
-"""The README's "Using ilc-gym from other tools" recipes run as written (in a subprocess)."""
+"""The docs' recipes (docs/recipes.md, "Using ilc-gym from other tools") run as written.
+
+Each runs in a subprocess.
+"""
 
 from __future__ import annotations
 
@@ -16,8 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def recipe(prefix: str) -> list[str]:
-    """The README command of the tools section that starts with ``prefix``, as argv."""
-    text = (ROOT / "README.md").read_text()
+    """The recipes page's command that starts with ``prefix``, as argv."""
+    text = (ROOT / "docs" / "recipes.md").read_text()
     section = text.split("## Using ilc-gym from other tools", 1)[1].split("\n## ", 1)[0]
     lines = [
         ln.strip()
@@ -25,13 +28,13 @@ def recipe(prefix: str) -> list[str]:
         for ln in block.splitlines()
         if ln.strip().startswith(prefix)
     ]
-    assert len(lines) == 1, f"README has {len(lines)} recipes starting with {prefix!r}"
+    assert len(lines) == 1, f"docs/recipes.md has {len(lines)} recipes starting with {prefix!r}"
     argv = shlex.split(lines[0])
     assert argv[0] == "python"
     return [sys.executable, *argv[1:]]
 
 
-def test_readme_names_the_module_prefixed_env_id():
+def test_the_recipes_name_the_module_prefixed_env_id():
     assert "ilc_gym:TT3000ILC-v0" in recipe("python experiments/cleanrl_ppo.py")
     zoo = recipe("python -m rl_zoo3.train")  # rl-zoo3 wants the plain id and the package
     assert "TT3000ILC-v0" in zoo and zoo[zoo.index("--gym-packages") + 1] == "ilc_gym"
