@@ -38,7 +38,11 @@ from numba import njit, prange, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from ilc_gym import compile_notice
+
 __all__ = ["NOMINAL_EXT", "N_STATS", "run_batch", "run_single", "trial", "trial_batch"]
+
+compile_notice.install()  # one line on stderr when a kernel compiles (a cache miss)
 
 N_STATS = 7
 #: ``ext`` vector of the nominal paper setting: no torque or joint limits, no load.
@@ -47,7 +51,7 @@ STATUS_OK = 0
 STATUS_DIVERGED = 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _scalars(p):
     """A parameter vector (12,) as a tuple of floats.
 
@@ -58,19 +62,19 @@ def _scalars(p):
     return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _desired(traj, j):
     """Desired (q1, q2, dq1, dq2, ddq1, ddq2) at half-grid index ``j`` (j = 2 k: t_k)."""
     return traj[j, 0, 0], traj[j, 0, 1], traj[j, 1, 0], traj[j, 1, 1], traj[j, 2, 0], traj[j, 2, 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _noise_at(noise, k):
     """Measurement noise on (q1, q2, dq1, dq2) at grid point k."""
     return noise[k, 0], noise[k, 1], noise[k, 2], noise[k, 3]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _noise_mid(noise, k):
     """Noise at t_k + h/2, interpolated linearly between grid points k and k + 1."""
     return (
@@ -81,7 +85,7 @@ def _noise_mid(noise, k):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _shape(x: float, code: float, eps: float) -> float:
     """Coulomb shape: sign(x) with sign(0) = 0 (eq. 7), or its smoothing tanh(x / eps)."""
     if code == 0.0:
@@ -105,7 +109,7 @@ def _shape(x: float, code: float, eps: float) -> float:
     return math.tanh(x / eps)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _shapes(p, q1, q2, v1, v2):
     """Both joints' Coulomb shapes, of the velocity (eq. 7) or of the position (eq. 10)."""
     if p[11] == 0.0:
@@ -113,7 +117,7 @@ def _shapes(p, q1, q2, v1, v2):
     return _shape(q1, p[9], p[10]), _shape(q2, p[9], p[10])  # f(q1, q2, fc1, fc2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _terms(p, q1, q2, v1, v2, c2, s2, sh1, sh2):
     """Eq. (8) inertia entries and the bias n = b + D dq + g + f of eq. (7).
 
@@ -178,7 +182,7 @@ def _accel(pt, pe, ext, q1, q2, v1, v2, nz, noisy, d, u1, u2, w1, w2, kp, kv, sh
     return (a22 * f1 - a12 * f2) / det, (a11 * f2 - a12 * f1) / det, h11, h12, h22, ur1, ur2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _diverged(stats, bound):
     for i in range(4):
         stats[i] = bound
@@ -340,17 +344,32 @@ def _trial_general(
     )  # fmt: skip
 
 
-@njit(cache=True)
-def _unlimited(ext):
-    """True if ``ext`` sets no torque and no joint limit (the load is free)."""
-    inf = math.inf
-    return (
-        ext[0] == inf and ext[1] == inf and ext[2] == -inf and ext[3] == -inf
-        and ext[4] == inf and ext[5] == inf
-    )  # fmt: skip
+def nominal(ext: np.ndarray, noise: np.ndarray) -> bool:
+    """True if ``ext`` (8,) or (B, 8) sets no torque and no joint limit and ``noise`` is
+    empty (its second-to-last axis has length 0): the nominal compilation then applies.
+
+    The choice is made here, in Python, so that a user of the nominal setting (the
+    paper's task, ``run_ilc``) compiles only the nominal kernel, and the reverse.
+    """
+    if noise.shape[-2] != 0:
+        return False
+    if ext.ndim == 1:  # one run (an env step): plain floats are the fastest test
+        e = ext.tolist()
+        inf = math.inf
+        return (
+            e[0] == inf
+            and e[1] == inf
+            and e[2] == -inf
+            and e[3] == -inf
+            and (e[4] == inf and e[5] == inf)
+        )
+    return bool(np.isposinf(ext[:, _UPPER]).all() and np.isneginf(ext[:, _LOWER]).all())
 
 
-@njit(cache=True)
+_UPPER = [0, 1, 4, 5]  # U^max (2), Q^max (2): +inf when off
+_LOWER = [2, 3]  # Q^min (2): -inf when off
+
+
 def trial(
     pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
     q_out, u_next, w_next, stats,
@@ -389,18 +408,56 @@ def trial(
     Without noise and limits this runs a specialised compilation in which those
     options cost nothing; its results are bit for bit those of the general one.
     """
-    if noise.shape[0] == 0 and _unlimited(ext):
-        return _trial_nominal(
-            pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
-            q_out, u_next, w_next, stats,
-        )  # fmt: skip
-    return _trial_general(
+    fn = _trial_nominal if nominal(ext, noise) else _trial_general
+    return fn(
         pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
         q_out, u_next, w_next, stats,
     )  # fmt: skip
 
 
-@njit(cache=True)
+def _make_run_single(nominal_path: bool):
+    """:func:`run_single` compiled on one path: ``nominal_path`` is a compile-time
+    constant, so the other trial compilation is never typed or compiled."""
+
+    @njit(cache=True)
+    def run_single_path(
+        pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist
+    ):  # fmt: skip
+        n = u0.shape[0]
+        n_trials = schedule.shape[0]
+        m = q_hist.shape[0]
+        u = u0.copy()
+        w = np.zeros((n, 2))
+        u_nx = np.empty((n, 2))
+        w_nx = np.empty((n, 2))
+        no_noise = np.zeros((0, 4))
+        for ell in range(n_trials):
+            row = min(ell, m - 1)
+            if nominal_path:
+                status = _trial_nominal(
+                    pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
+                    no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
+                )  # fmt: skip
+            else:
+                status = _trial_general(
+                    pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
+                    no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
+                )  # fmt: skip
+            if status != STATUS_OK:
+                for j in range(ell, n_trials):
+                    _diverged(e_out[j], bound)
+                return ell
+            u, u_nx = u_nx, u
+            w, w_nx = w_nx, w
+        return -1
+
+    return run_single_path
+
+
+_run_single_nominal = _make_run_single(True)
+_run_single_general = _make_run_single(False)
+
+
 def run_single(
     pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist
 ):  # fmt: skip
@@ -414,27 +471,11 @@ def run_single(
 
     Returns the index of the diverged trial, or -1.
     """
-    n = u0.shape[0]
-    n_trials = schedule.shape[0]
-    m = q_hist.shape[0]
-    u = u0.copy()
-    w = np.zeros((n, 2))
-    u_nx = np.empty((n, 2))
-    w_nx = np.empty((n, 2))
-    no_noise = np.zeros((0, 4))
-    for ell in range(n_trials):
-        row = min(ell, m - 1)
-        status = trial(
-            pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
-            no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
-        )  # fmt: skip
-        if status != STATUS_OK:
-            for j in range(ell, n_trials):
-                _diverged(e_out[j], bound)
-            return ell
-        u, u_nx = u_nx, u
-        w, w_nx = w_nx, w
-    return -1
+    fn = _run_single_nominal if nominal(ext, _NO_NOISE) else _run_single_general
+    return fn(pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist)
+
+
+_NO_NOISE = np.zeros((0, 4))
 
 
 @intrinsic
@@ -470,7 +511,39 @@ def _fetch_add(typingctx, counter):
     return types.int64(counter), codegen
 
 
-@njit(cache=True)
+def _make_run_batch(nominal_path: bool):
+    """The parallel body of :func:`run_batch` on one path (see :func:`_make_run_single`)."""
+
+    @njit(cache=True, parallel=True)
+    def run_batch_path(
+        pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out,
+        diverged_at, claimed,
+    ):  # fmt: skip
+        nb = schedules.shape[0]
+        n = u0.shape[0]
+        for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
+            b = _fetch_add(claimed)
+            while b < nb:
+                q_hist = np.empty((1, n, 4))
+                if nominal_path:
+                    diverged_at[b] = _run_single_nominal(
+                        pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator,
+                        bound, ext, e_out[b], q_hist,
+                    )  # fmt: skip
+                else:
+                    diverged_at[b] = _run_single_general(
+                        pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator,
+                        bound, ext, e_out[b], q_hist,
+                    )  # fmt: skip
+                b = _fetch_add(claimed)
+
+    return run_batch_path
+
+
+_run_batch_nominal = _make_run_batch(True)
+_run_batch_general = _make_run_batch(False)
+
+
 def run_batch(
     pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at
 ):  # fmt: skip
@@ -480,31 +553,44 @@ def run_batch(
     ``e_out`` is (B, n_trials, N_STATS) and ``diverged_at`` (B,) int64. The runs are
     handed out one at a time to the worker threads (:func:`_fetch_add`).
     """
-    _run_batch(
+    fn = _run_batch_nominal if nominal(ext, _NO_NOISE) else _run_batch_general
+    fn(
         pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out,
         diverged_at, np.zeros(1, np.int64),
     )  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
-def _run_batch(
-    pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at,
-    claimed,
-):  # fmt: skip
-    nb = schedules.shape[0]
-    n = u0.shape[0]
-    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
-        b = _fetch_add(claimed)
-        while b < nb:
-            q_hist = np.empty((1, n, 4))
-            diverged_at[b] = run_single(
-                pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator, bound, ext,
-                e_out[b], q_hist,
-            )  # fmt: skip
+def _make_trial_batch(nominal_path: bool):
+    """The parallel body of :func:`trial_batch` on one path (see :func:`_make_run_single`)."""
+
+    @njit(cache=True, parallel=True)
+    def trial_batch_path(
+        pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
+        q_out, u_next, w_next, stats, status, claimed,
+    ):  # fmt: skip
+        nb = gains.shape[0]
+        for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
             b = _fetch_add(claimed)
+            while b < nb:
+                if nominal_path:
+                    status[b] = _trial_nominal(
+                        pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
+                        bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
+                    )  # fmt: skip
+                else:
+                    status[b] = _trial_general(
+                        pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
+                        bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
+                    )  # fmt: skip
+                b = _fetch_add(claimed)
+
+    return trial_batch_path
 
 
-@njit(cache=True)
+_trial_batch_nominal = _make_trial_batch(True)
+_trial_batch_general = _make_trial_batch(False)
+
+
 def trial_batch(
     pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
     q_out, u_next, w_next, stats, status,
@@ -514,25 +600,11 @@ def trial_batch(
     ``x0`` is (B, 4) and ``ext`` (B, 8) so that runs may start from different initial
     states and carry different loads; ``noise`` is (B, n, 4) or (B, 0, 4) for none.
     The runs are handed out one at a time to the worker threads (:func:`_fetch_add`);
-    which thread runs which run changes no result.
+    which thread runs which run changes no result. The batch runs the nominal
+    compilation if no run has noise or limits, else the general one (the same bits).
     """
-    _trial_batch(
+    fn = _trial_batch_nominal if nominal(ext, noise) else _trial_batch_general
+    fn(
         pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
         q_out, u_next, w_next, stats, status, np.zeros(1, np.int64),
     )  # fmt: skip
-
-
-@njit(cache=True, parallel=True)
-def _trial_batch(
-    pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
-    q_out, u_next, w_next, stats, status, claimed,
-):  # fmt: skip
-    nb = gains.shape[0]
-    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
-        b = _fetch_add(claimed)
-        while b < nb:
-            status[b] = trial(
-                pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
-                bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
-            )  # fmt: skip
-            b = _fetch_add(claimed)

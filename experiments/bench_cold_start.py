@@ -1,0 +1,189 @@
+"""Cold and warm start of ilc-gym: what a user waits for on the first call.
+
+Each case runs in a fresh Python subprocess. *Cold*: ``NUMBA_CACHE_DIR`` points at a
+new empty folder, the state of every fresh install and of CI, so every kernel the
+case touches is compiled. *Warm*: the same case again on the cache the cold run left.
+
+Cases (each is a user's first call):
+
+- ``import``: ``import ilc_gym`` (no kernel may compile here);
+- ``run_ilc``: ``run_ilc(PAPER_GAINS, 2)``, the paper's task through the simulator;
+- ``TT3000ILC-v0 step``: ``gym.make``, ``reset``, one ``step``;
+- ``TT3000DigitalILC-v0 step``: the same on the benchmark;
+- ``... vector step``: ``gym.make_vec(id, 4)``, ``reset``, one batched ``step``;
+- ``all``: every call above in one process (every kernel the package has).
+
+For each case: the wall time of the subprocess, the time from before ``import ilc_gym``
+to the end of the first call (``import + first``), and the peak resident memory of the
+subprocess (``ru_maxrss``), which includes the interpreter, numpy and gymnasium.
+
+    python experiments/bench_cold_start.py --json experiments/results/bench_cold_start.json
+
+Repeats (``--repeats``) rerun every case on a new empty cache and report medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+_CHILD = r"""
+import json, resource, sys, time
+t0 = time.perf_counter()
+import numpy as np
+import ilc_gym
+t_import = time.perf_counter() - t0
+import gymnasium as gym
+case = sys.argv[1]
+def run_ilc():
+    ilc_gym.run_ilc(ilc_gym.PAPER_GAINS, 2)
+def step(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.close()
+def vstep(env_id):
+    env = gym.make_vec(env_id, num_envs=4)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.close()
+CASES = {
+    "import": lambda: None,
+    "run_ilc": run_ilc,
+    "TT3000ILC-v0 step": lambda: step("TT3000ILC-v0"),
+    "TT3000DigitalILC-v0 step": lambda: step("TT3000DigitalILC-v0"),
+    "TT3000ILC-v0 vector step": lambda: vstep("TT3000ILC-v0"),
+    "TT3000DigitalILC-v0 vector step": lambda: vstep("TT3000DigitalILC-v0"),
+}
+if case == "all":
+    for f in CASES.values():
+        f()
+else:
+    CASES[case]()
+t_first = time.perf_counter() - t0
+rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print(json.dumps({"import_s": t_import, "import_first_s": t_first, "peak_rss_mb": rss_mb}))
+"""
+
+CASES = (
+    "import",
+    "run_ilc",
+    "TT3000ILC-v0 step",
+    "TT3000DigitalILC-v0 step",
+    "TT3000ILC-v0 vector step",
+    "TT3000DigitalILC-v0 vector step",
+    "all",
+)
+
+#: targets of a first use: (cold wall [s], warm import + first [s], cold peak RSS [MB])
+TARGETS = {"cold_s": 20.0, "cold_all_s": 60.0, "warm_s": 2.0, "rss_mb": 1024.0}
+
+
+def _run(case: str, cache: str, timeout: float) -> dict[str, float]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, case],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise RuntimeError(f"case {case!r} failed:\n{out.stderr}")
+    rec = json.loads(out.stdout.strip().splitlines()[-1])
+    rec["wall_s"] = wall
+    rec["stderr"] = out.stderr.strip()
+    return rec
+
+
+def measure(cases: tuple[str, ...], repeats: int, timeout: float) -> dict[str, dict]:
+    """Cold then warm, per case, ``repeats`` times on new empty caches; medians."""
+    rows: dict[str, dict] = {}
+    for case in cases:
+        cold, warm = [], []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+                cold.append(_run(case, cache, timeout))
+                warm.append(_run(case, cache, timeout))
+        rows[case] = {
+            "cold_wall_s": statistics.median(r["wall_s"] for r in cold),
+            "cold_import_first_s": statistics.median(r["import_first_s"] for r in cold),
+            "cold_peak_rss_mb": statistics.median(r["peak_rss_mb"] for r in cold),
+            "warm_wall_s": statistics.median(r["wall_s"] for r in warm),
+            "warm_import_first_s": statistics.median(r["import_first_s"] for r in warm),
+            "import_s": statistics.median(r["import_s"] for r in warm),
+            "cold_stderr": cold[0]["stderr"],
+            "warm_stderr": warm[0]["stderr"],
+        }
+        r = rows[case]
+        print(
+            f"{case:<34} cold {r['cold_wall_s']:7.1f} s  peak {r['cold_peak_rss_mb']:6.0f} MB"
+            f"   warm {r['warm_import_first_s']:5.2f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+    return rows
+
+
+def table(rows: dict[str, dict]) -> str:
+    """The cold-start table in Markdown, with each target met or not."""
+    lines = [
+        "| first use | cold: wall [s] | cold: peak memory [MB] | warm: import + first [s] |",
+        "|---|---:|---:|---:|",
+    ]
+    for case, r in rows.items():
+        lines.append(
+            f"| {case} | {r['cold_wall_s']:.1f} | {r['cold_peak_rss_mb']:.0f} "
+            f"| {r['warm_import_first_s']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line of the cold-start measurement."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES, metavar="CASE")
+    p.add_argument("--repeats", type=int, default=1, help="runs per case (medians)")
+    p.add_argument("--timeout", type=float, default=1800.0, help="per subprocess [s]")
+    p.add_argument("--json", type=Path, default=None, help="write the rows here")
+    args = p.parse_args(argv)
+    if args.repeats < 1:
+        p.error("--repeats: must be >= 1")
+    t0 = time.time()
+    rows = measure(tuple(args.cases), args.repeats, args.timeout)
+    print(table(rows))
+    if args.json is not None:
+        import numba
+
+        doc = {
+            "command": "python experiments/bench_cold_start.py " + " ".join(argv or sys.argv[1:]),
+            "targets": TARGETS,
+            "repeats": args.repeats,
+            "machine": {
+                "cpus": os.cpu_count(),
+                "python": platform.python_version(),
+                "numba": numba.__version__,
+            },
+            "wall_time_s": time.time() - t0,
+            "rows": rows,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.json.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        tmp.replace(args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
