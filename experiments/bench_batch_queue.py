@@ -1,7 +1,7 @@
 """The batched digital kernel's work queue against numba's fixed split of the batch.
 
 ``digital_kernel.trial_batch`` hands the runs to the worker threads one at a time from
-an atomic counter (:func:`ilc_gym.kernel._fetch_add`). Before, a plain ``prange`` over
+an atomic counter (:func:`ilc_gym.kernel_parts._fetch_add`). Before, a plain ``prange`` over
 the runs gave each thread a fixed half of the batch, so a batch took as long as the
 slower thread's half; on this shared VM one vCPU often runs 20-50 % slower than the
 other for seconds at a time. This script measures the two side by side in one process,

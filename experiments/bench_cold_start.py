@@ -13,7 +13,8 @@ Cases (each is a user's first call):
 - ``... vector step``: ``gym.make_vec(id, 4)``, ``reset``, one batched ``step``;
 - ``all``: every call above in one process (every kernel the package has).
 
-For each case: the wall time of the subprocess, the time from before ``import ilc_gym``
+For each case: the wall time of the subprocess, its CPU time (user + system: what the
+compile costs, whatever else the machine runs), the time from before ``import ilc_gym``
 to the end of the first call (``import + first``), and the peak resident memory of the
 subprocess (``ru_maxrss``), which includes the interpreter, numpy and gymnasium.
 
@@ -69,8 +70,9 @@ if case == "all":
 else:
     CASES[case]()
 t_first = time.perf_counter() - t0
-rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-print(json.dumps({"import_s": t_import, "import_first_s": t_first, "peak_rss_mb": rss_mb}))
+ru = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({"import_s": t_import, "import_first_s": t_first,
+                  "cpu_s": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024.0}))
 """
 
 CASES = (
@@ -119,6 +121,7 @@ def measure(cases: tuple[str, ...], repeats: int, timeout: float) -> dict[str, d
         rows[case] = {
             "cold_wall_s": statistics.median(r["wall_s"] for r in cold),
             "cold_import_first_s": statistics.median(r["import_first_s"] for r in cold),
+            "cold_cpu_s": statistics.median(r["cpu_s"] for r in cold),
             "cold_peak_rss_mb": statistics.median(r["peak_rss_mb"] for r in cold),
             "warm_wall_s": statistics.median(r["wall_s"] for r in warm),
             "warm_import_first_s": statistics.median(r["import_first_s"] for r in warm),
@@ -128,7 +131,8 @@ def measure(cases: tuple[str, ...], repeats: int, timeout: float) -> dict[str, d
         }
         r = rows[case]
         print(
-            f"{case:<34} cold {r['cold_wall_s']:7.1f} s  peak {r['cold_peak_rss_mb']:6.0f} MB"
+            f"{case:<34} cold {r['cold_wall_s']:7.1f} s (cpu {r['cold_cpu_s']:6.1f} s)"
+            f"  peak {r['cold_peak_rss_mb']:6.0f} MB"
             f"   warm {r['warm_import_first_s']:5.2f} s",
             file=sys.stderr,
             flush=True,
@@ -139,13 +143,14 @@ def measure(cases: tuple[str, ...], repeats: int, timeout: float) -> dict[str, d
 def table(rows: dict[str, dict]) -> str:
     """The cold-start table in Markdown, with each target met or not."""
     lines = [
-        "| first use | cold: wall [s] | cold: peak memory [MB] | warm: import + first [s] |",
-        "|---|---:|---:|---:|",
+        "| first use | cold: wall [s] | cold: CPU [s] | cold: peak memory [MB] "
+        "| warm: import + first [s] |",
+        "|---|---:|---:|---:|---:|",
     ]
     for case, r in rows.items():
         lines.append(
-            f"| {case} | {r['cold_wall_s']:.1f} | {r['cold_peak_rss_mb']:.0f} "
-            f"| {r['warm_import_first_s']:.2f} |"
+            f"| {case} | {r['cold_wall_s']:.1f} | {r['cold_cpu_s']:.1f} "
+            f"| {r['cold_peak_rss_mb']:.0f} | {r['warm_import_first_s']:.2f} |"
         )
     return "\n".join(lines)
 

@@ -56,7 +56,7 @@ reference-count updates.) The arithmetic, and so every result bit, is that of th
 array version (tests/test_digital_kernel_paths.py). About 60 % of a trial is libm:
 five sincos per sample (four RK4 stages and the feedback, whose sin and cos are taken
 side by side so that they fuse) and the tanh of the Coulomb shapes, which
-:func:`ilc_gym.kernel._shape` skips where it is exactly +-1 (|v| >= 20 eps, about 70 %
+:func:`ilc_gym.kernel_parts._shape` skips where it is exactly +-1 (|v| >= 20 eps, about 70 %
 of the samples; the calls left are the slow ones, near rest). The learning update
 runs inside the sample loop (above), and the Q-filter's backward pass filters both
 joints in one loop (two independent recursions side by side). The recorded outputs
@@ -72,7 +72,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ilc_gym.kernel import (
+from ilc_gym.kernel_parts import (
     STATUS_DIVERGED,
     STATUS_OK,
     _diverged,
@@ -91,7 +91,7 @@ N_CTL = 7
 def _plant(pt, q1, q2, v1, v2, t1, t2):
     """Eq. (6) solved for ddq under the applied torque (t1, t2) (load included).
 
-    ``pt`` is the plant's parameter tuple (:func:`ilc_gym.kernel._scalars`).
+    ``pt`` is the plant's parameter tuple (:func:`ilc_gym.kernel_parts._scalars`).
     """
     c2 = math.cos(q2)
     s2 = math.sin(q2)
@@ -397,7 +397,7 @@ def trial_batch(
     ``gains`` (B, 4), ``ext`` (B, 8), ``noise`` (B, N, 4) or (B, 0, 4); ``traj`` and
     ``ctl`` are shared. Outputs ``y``, ``q_out``, ``tau``, ``u_next``, ``stats`` (B, N_STATS)
     and ``status`` (B,). The runs are handed out one at a time to the worker threads
-    (:func:`ilc_gym.kernel._fetch_add`); which thread runs which run changes no result.
+    (:func:`ilc_gym.kernel_parts._fetch_add`); which thread runs which run changes no result.
     """
     _trial_batch(
         pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next,

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from ilc_gym import kernel
+from ilc_gym import kernel_parts
 from ilc_gym.digital import DigitalSimulator
 from ilc_gym.learning_run import LearningRun
 
@@ -154,12 +154,12 @@ def _libm_tanh(r):  # the libm tanh the kernels call
 def _shapes_of(x, eps):
     out = np.empty_like(x)
     for i in range(x.size):
-        out[i] = kernel._shape(x[i], 1.0, eps)
+        out[i] = kernel_parts._shape(x[i], 1.0, eps)
     return out
 
 
 def test_tanh_is_exactly_one_where_the_shortcut_skips_it():
-    # kernel._shape returns +-1 for |x| >= 20 eps without calling tanh(x / eps); that is
+    # kernel_parts._shape returns +-1 for |x| >= 20 eps without calling tanh(x / eps); that is
     # exact because libm's tanh rounds to +-1.0 from |r| ~ 19.1 on (checked on [19.5, 23])
     rng = np.random.default_rng(0)
     r = np.concatenate([rng.uniform(19.5, 23.0, 200_000), [19.5, 20.0, 21.999999999, 22.0]])
