@@ -13,7 +13,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 __all__ = [
     "TRAJECTORIES",
@@ -60,6 +59,10 @@ class DesiredTrajectory:
         if self.fn is not None:
             q, dq, ddq = self.fn(t)
             return (np.asarray(q, float), np.asarray(dq, float), np.asarray(ddq, float))
+        # imported here: scipy.interpolate takes about a second to import, and only
+        # sampled trajectories need it (the paper's eq. (9) is analytic)
+        from scipy.interpolate import CubicSpline
+
         s = np.asarray(self.samples, dtype=np.float64)
         ts = np.linspace(0.0, self.duration, s.shape[0])
         spline = CubicSpline(ts, s, axis=0, bc_type="clamped")
