@@ -78,8 +78,8 @@ from ilc_gym.kernel_parts import (
     _diverged,
     _fetch_add,
     _scalars,
-    _shapes,
-    _terms,
+    _shapes_inline,
+    _terms_inline,
 )
 
 __all__ = ["N_CTL", "trial", "trial_batch"]
@@ -95,8 +95,8 @@ def _plant(pt, q1, q2, v1, v2, t1, t2):
     """
     c2 = math.cos(q2)
     s2 = math.sin(q2)
-    sh1, sh2 = _shapes(pt, q1, q2, v1, v2)
-    a11, a12, a22, n1, n2 = _terms(pt, q1, q2, v1, v2, c2, s2, sh1, sh2)
+    sh1, sh2 = _shapes_inline(pt, q1, q2, v1, v2)
+    a11, a12, a22, n1, n2 = _terms_inline(pt, q1, q2, v1, v2, c2, s2, sh1, sh2)
     f1 = t1 - n1
     f2 = t2 - n2
     inv = 1.0 / (a11 * a22 - a12 * a12)
@@ -142,8 +142,8 @@ def _feedback(pe, traj, k, y1, y2, z1, z2, kp, kv):
     """
     c2 = math.cos(y2)
     s2 = math.sin(y2)  # next to the cos, so that both come from one sincos call
-    sh1, sh2 = _shapes(pe, y1, y2, z1, z2)
-    h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, c2, s2, sh1, sh2)
+    sh1, sh2 = _shapes_inline(pe, y1, y2, z1, z2)
+    h11, h12, h22, m1, m2 = _terms_inline(pe, y1, y2, z1, z2, c2, s2, sh1, sh2)
     w1 = traj[k, 2, 0] + kv * (traj[k, 1, 0] - z1) + kp * (traj[k, 0, 0] - y1)
     w2 = traj[k, 2, 1] + kv * (traj[k, 1, 1] - z2) + kp * (traj[k, 0, 1] - y2)
     return h11 * w1 + h12 * w2 + m1, h12 * w1 + h22 * w2 + m2, c2

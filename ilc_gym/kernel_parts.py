@@ -122,3 +122,13 @@ def _fetch_add(typingctx, counter):
         return builder.atomic_rmw("add", ptr, one, "monotonic")
 
     return types.int64(counter), codegen
+
+
+#: :func:`_shapes` and :func:`_terms` inlined by numba into the caller, as both kernels
+#: use them. Left to LLVM, the digital kernel ran 8 % slower and the continuous one 20 %
+#: (side by side: experiments/bench_kernel_vs_rev.py, ilc-gym bench), for about 7 s
+#: less compile. :func:`_shape` (the Coulomb law with its tanh shortcut) is left to
+#: LLVM: inlined by numba into every stage of every specialisation, its dozens of
+#: copies were most of a cold compile that took minutes. Same functions, same bits.
+_shapes_inline = njit(cache=True, inline="always")(_shapes.py_func)
+_terms_inline = njit(cache=True, inline="always")(_terms.py_func)
