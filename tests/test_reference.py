@@ -17,8 +17,10 @@ TOLERANCE = {"tanh": 5e-5, "sign": 5e-3}
 
 
 @pytest.mark.parametrize("friction", ["tanh", "sign"])
-@pytest.mark.parametrize("gains", [(1, 8, 2, 8), (2, 0, 0, 0)])
+@pytest.mark.parametrize("gains", [(1, 8, 2, 8)])
 def test_kernel_agrees_with_scipy_reference(friction, gains):
+    # the paper's gains exercise every term of eqs. (2), (3) and (10); the slow set
+    # below adds feedback-only and learning-only settings and a third trial
     ref = run_ilc(gains, 2, friction=friction, backend="scipy")
     ker = run_ilc(gains, 2, friction=friction)
     assert not ref.diverged and not ker.diverged
@@ -28,7 +30,9 @@ def test_kernel_agrees_with_scipy_reference(friction, gains):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("friction", ["tanh", "sign"])
-@pytest.mark.parametrize("gains", [(0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 8, 0), (0.3, 4, 1, 2)])
+@pytest.mark.parametrize(
+    "gains", [(2, 0, 0, 0), (0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 8, 0), (0.3, 4, 1, 2)]
+)
 def test_kernel_agrees_with_scipy_reference_more_gains_and_trials(friction, gains):
     ref = run_ilc(gains, 3, friction=friction, backend="scipy")
     ker = run_ilc(gains, 3, friction=friction)
