@@ -26,7 +26,7 @@ assert ilc_gym.__version__ == metadata.version("ilc-gym"), (
 # package data: the RL hyperparameters and the reproduction report template
 for algo in ("ppo", "sac", "td3"):
     assert resources.files("agents").joinpath("hyperparams", f"{algo}.yml").is_file(), algo
-from ilc_gym.reproduce_report import REPORT_TEMPLATE  # noqa: E402  (reads the template)
+from ilc_gym.reproduce.report import REPORT_TEMPLATE  # noqa: E402  (reads the template)
 
 assert "{{TABLE}}" in REPORT_TEMPLATE
 

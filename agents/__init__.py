@@ -1,1 +1,1 @@
-"""Tuning policies for TT3000ILC-v0 and their comparison (one protocol: agents.base)."""
+"""Tuning policies for TT3000ILC-v0 and their comparison (one protocol: agents.tuners.protocol)."""

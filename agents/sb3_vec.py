@@ -3,7 +3,7 @@
 stable-baselines3 does not accept a Gymnasium ``VectorEnv``; this adapter speaks SB3's
 ``VecEnv`` API (``reset() -> obs``, ``step -> (obs, rewards, dones, infos list)``,
 ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` at an
-episode end, automatic reset) on top of :class:`ilc_gym.vector_env.TT3000ILCVectorEnv`.
+episode end, automatic reset) on top of :class:`ilc_gym.envs.vector_env.TT3000ILCVectorEnv`.
 SB3 resets in the step that ends an episode, which is Gymnasium's same-step autoreset:
 :func:`make_sb3_vec_env` asks the vector env for ``AutoresetMode.SAME_STEP``. Given a
 vector env in another mode (Gymnasium's default is next-step), the adapter resets the
@@ -26,8 +26,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from ilc_gym.env import DEFAULT_BUDGET
-from ilc_gym.vector_env import TT3000ILCVectorEnv
+from ilc_gym.envs.ilc_env import DEFAULT_BUDGET
+from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
 
 __all__ = ["SB3BatchedVecEnv", "make_sb3_vec_env"]
 
@@ -143,7 +143,7 @@ def make_sb3_vec_env(
 ) -> SB3BatchedVecEnv:
     """``num_envs`` batched runs of ``env_id`` (default ``TT3000ILC-v0``) as an SB3 ``VecEnv``.
 
-    ``env_kwargs`` are those of the env (:class:`ilc_gym.env.TT3000ILCEnv`); ``seed``
+    ``env_kwargs`` are those of the env (:class:`ilc_gym.envs.ilc_env.TT3000ILCEnv`); ``seed``
     seeds sub-env i with ``seed + i`` at the first reset; every random draw of a
     sub-env (random initial gains, mismatch models, noise and disturbances) comes from
     that generator. Episodes last ``budget`` trials (default 40). Without ``env_id``

@@ -1,7 +1,7 @@
 """The batched digital kernel's work queue against numba's fixed split of the batch.
 
 ``digital_kernel.trial_batch`` hands the runs to the worker threads one at a time from
-an atomic counter (:func:`ilc_gym.kernel._fetch_add`). Before, a plain ``prange`` over
+an atomic counter (:func:`ilc_gym.sim.kernel._fetch_add`). Before, a plain ``prange`` over
 the runs gave each thread a fixed half of the batch, so a batch took as long as the
 slower thread's half; on this shared VM one vCPU often runs 20-50 % slower than the
 other for seconds at a time. This script measures the two side by side in one process,
@@ -31,13 +31,13 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
-from agents.jobstore import write_json_atomic
-from ilc_gym import digital_kernel
-from ilc_gym.bench import median_ratio, rotating_rounds
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.learning_run import LearningRun
+from agents.study.jobstore import write_json_atomic
+from ilc_gym.bench.simulator import median_ratio, rotating_rounds
+from ilc_gym.sim import digital_kernel
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.learning_run import LearningRun
 
-GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench_digital.RIDGE_GAINS
+GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench.digital.RIDGE_GAINS
 N_TRIALS = 40
 CASES = ("single", "fixed", "queue")
 

@@ -1,6 +1,6 @@
 """Repeat ``ilc-gym bench --digital`` several times and report the medians across runs.
 
-One run of :func:`ilc_gym.bench_digital.bench_digital` already takes medians over
+One run of :func:`ilc_gym.bench.digital.bench_digital` already takes medians over
 interleaved repeats; on a shared VM the run-to-run spread is still about +-15 %, so a
 target is judged on the median of several runs. Each run also records the load
 average and the share of CPU time the hypervisor stole from this VM while it ran
@@ -27,7 +27,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from agents.jobstore import write_json_atomic
+from agents.study.jobstore import write_json_atomic
 
 KEYS = (
     "digital_one_trials_per_s",
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.runs < 1 or args.repeats < 1:
         p.error("--runs and --repeats must be >= 1")
-    from ilc_gym.bench_digital import bench_digital
+    from ilc_gym.bench.digital import bench_digital
 
     runs = []
     for i in range(args.runs):

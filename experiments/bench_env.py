@@ -1,7 +1,7 @@
 """Benchmark the env layer of TT3000ILC-v0 against the raw kernel (one run, medians).
 
 Usage: ``python experiments/bench_env.py [--n-samples N] [--repeats R] [--num-envs 2 8 32]
-[--json FILE]``. The measuring function is :func:`ilc_gym.env_bench.bench_env`, which
+[--json FILE]``. The measuring function is :func:`ilc_gym.bench.env.bench_env`, which
 ``ilc-gym bench`` also calls. Target: env-layer overhead <= 15 % over the kernel.
 """
 
@@ -12,8 +12,8 @@ import json
 import os
 import platform
 
-from ilc_gym.env_bench import bench_env
-from ilc_gym.simulator import DEFAULT_N_SAMPLES
+from ilc_gym.bench.env import bench_env
+from ilc_gym.sim.simulator import DEFAULT_N_SAMPLES
 
 
 def main(argv: list[str] | None = None) -> int:

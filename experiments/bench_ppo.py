@@ -31,9 +31,9 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
-from agents.base import EnvConfig
-from agents.rl import _build_kwargs, load_hyperparams
 from agents.sb3_vec import make_sb3_vec_env
+from agents.tuners.protocol import EnvConfig
+from agents.tuners.rl import _build_kwargs, load_hyperparams
 
 
 def _vec(env_id: str, n_envs: int, seed: int):

@@ -33,10 +33,10 @@ import sys
 import time
 from pathlib import Path
 
-from agents.jobstore import write_json_atomic
-from ilc_gym.bench import median_ratio, rotating_rounds
+from agents.study.jobstore import write_json_atomic
+from ilc_gym.bench.simulator import median_ratio, rotating_rounds
 
-GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench_digital.RIDGE_GAINS
+GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench.digital.RIDGE_GAINS
 N_TRIALS = 40
 N_STEPS = 6284  # the digital trial's samples
 WORKS = ("trial", "compute", "stream")
@@ -97,8 +97,8 @@ def _worker(n_runs: int, seconds: float, start_at: float, work: str = "trial") -
 
     if work != "trial":
         return _control_worker(work, n_runs, seconds, start_at)
-    from ilc_gym.digital import DigitalSimulator
-    from ilc_gym.learning_run import LearningRun
+    from ilc_gym.sim.digital import DigitalSimulator
+    from ilc_gym.sim.learning_run import LearningRun
 
     run = LearningRun(DigitalSimulator(), n_runs, record=False)  # as the envs run it
     gains = np.ascontiguousarray(np.repeat(np.array([GAINS]), n_runs, axis=0))

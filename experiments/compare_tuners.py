@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from agents.compare import main
+from agents.study.compare import main
 
 if __name__ == "__main__":
     raise SystemExit(main(sys.argv[1:]))

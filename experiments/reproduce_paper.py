@@ -6,7 +6,7 @@ Same as ``ilc-gym reproduce``; see ``--help``. Run from the repository root:
     python experiments/reproduce_paper.py --check    # recompute and compare
 """
 
-from ilc_gym.reproduce import main
+from ilc_gym.reproduce.paper import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -1,12 +1,12 @@
 """ilc-gym: a Gymnasium benchmark for tuning PD-P nonlinear iterative learning control."""
 
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.gains import GAIN_NAMES, PAPER_GAINS, GainSpace, validate_gains
-from ilc_gym.learning_run import LearningRun
-from ilc_gym.model import Planar2LinkModel, convergence_condition, make_model
-from ilc_gym.params import TT3000_ESTIMATED, TT3000_STANDARD, ArmParams
-from ilc_gym.simulator import ILCResult, ILCSimulator, run_ilc
-from ilc_gym.trajectory import DesiredTrajectory, paper_trajectory
+from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS, GainSpace, validate_gains
+from ilc_gym.physics.model import Planar2LinkModel, convergence_condition, make_model
+from ilc_gym.physics.params import TT3000_ESTIMATED, TT3000_STANDARD, ArmParams
+from ilc_gym.physics.trajectory import DesiredTrajectory, paper_trajectory
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.learning_run import LearningRun
+from ilc_gym.sim.simulator import ILCResult, ILCSimulator, run_ilc
 
 __version__ = "0.2.0"
 
@@ -33,15 +33,15 @@ __all__ = [
 # -- Gymnasium registration (import ilc_gym registers TT3000ILC-v0, Vertical2LinkILC-v0) --
 import gymnasium as _gym
 
-from ilc_gym.digital_env import DIGITAL_ENV_DEFAULTS, TT3000DigitalILCEnv
-from ilc_gym.env import DEFAULT_BUDGET, TT3000ILCEnv, gains_to_action
-from ilc_gym.vector_env import TT3000ILCVectorEnv
+from ilc_gym.envs.digital_env import DIGITAL_ENV_DEFAULTS, TT3000DigitalILCEnv
+from ilc_gym.envs.ilc_env import DEFAULT_BUDGET, TT3000ILCEnv, gains_to_action
+from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
 
 ENV_ID = "TT3000ILC-v0"
-#: The vertical 2-link arm with gravity (textbook parameters, see ilc_gym.params),
+#: The vertical 2-link arm with gravity (textbook parameters, see ilc_gym.physics.params),
 #: through the same env class: only the plant and model kwargs differ.
 VERTICAL_ENV_ID = "Vertical2LinkILC-v0"
-#: The sampled-data task (ilc_gym.digital): the benchmark whose best gains are interior.
+#: The sampled-data task (ilc_gym.sim.digital): the benchmark whose best gains are interior.
 DIGITAL_ENV_ID = "TT3000DigitalILC-v0"
 ENV_IDS = (ENV_ID, DIGITAL_ENV_ID, VERTICAL_ENV_ID)
 _ENV_KWARGS = {
@@ -59,11 +59,11 @@ for _id, _kwargs in _ENV_KWARGS.items():
         _gym.register(
             id=_id,
             entry_point=(
-                "ilc_gym.digital_env:TT3000DigitalILCEnv"
+                "ilc_gym.envs.digital_env:TT3000DigitalILCEnv"
                 if _id == DIGITAL_ENV_ID
-                else "ilc_gym.env:TT3000ILCEnv"
+                else "ilc_gym.envs.ilc_env:TT3000ILCEnv"
             ),
-            vector_entry_point="ilc_gym.vector_env:TT3000ILCVectorEnv",
+            vector_entry_point="ilc_gym.envs.vector_env:TT3000ILCVectorEnv",
             # no TimeLimit: the env truncates at its own ``budget`` kwarg, so that
             # gym.make(id, budget=80) runs 80 trials and a diverged last trial is
             # terminated=True, truncated=False, as in make_vec (see env "Episode End")

@@ -1,7 +1,7 @@
 """The batched kernels' work queue: every run is claimed once, by whichever thread is free.
 
 ``trial_batch`` and ``run_batch`` (continuous and digital) let each worker thread
-claim the next run with an atomic counter (:func:`ilc_gym.kernel._fetch_add`) instead
+claim the next run with an atomic counter (:func:`ilc_gym.sim.kernel._fetch_add`) instead
 of taking a fixed half of the batch. That the results stay those of the single-run
 kernel bit for bit is tested in tests/test_digital_bits.py (batched cases with a
 diverging run) and tests/test_simulator.py (batch equals serial).
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from numba import njit, prange
 
-from ilc_gym.kernel import _fetch_add
+from ilc_gym.sim.kernel import _fetch_add
 
 
 @njit(parallel=True)

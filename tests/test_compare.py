@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.compare import ALL_METHODS, main
+from agents.study.compare import ALL_METHODS, main
 
 
 def test_compare_quick_writes_table_csv_json_and_plots(tmp_path):

@@ -9,11 +9,11 @@ import pytest
 
 import ilc_gym
 from ilc_gym import DIGITAL_ENV_ID, PAPER_GAINS
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.digital_reference import reference_run_digital
-from ilc_gym.learning_run import LearningRun
-from ilc_gym.reward import RewardConfig, episode_return
-from ilc_gym.simulator import ILCSimulator
+from ilc_gym.envs.reward import RewardConfig, episode_return
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.digital_reference import reference_run_digital
+from ilc_gym.sim.learning_run import LearningRun
+from ilc_gym.sim.simulator import ILCSimulator
 
 gym.register_envs(ilc_gym)
 

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 from numba import njit
 
-from ilc_gym import kernel
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.learning_run import LearningRun
+from ilc_gym.sim import kernel
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.learning_run import LearningRun
 
 PAPER = (1.0, 8.0, 2.0, 8.0)
 RIDGE = (3000.0, 80.0, 3000.0, 40.0)
@@ -180,7 +180,7 @@ def test_tanh_is_exactly_one_where_the_shortcut_skips_it():
 def test_runs_that_do_not_record_trajectories_give_the_same_bits(digital):
     # record=False skips the kernels' writes of q (and of y, tau): the learning must not
     # depend on them. Batched (with a diverging run) and single, 3 trials each.
-    from ilc_gym.simulator import ILCSimulator
+    from ilc_gym.sim.simulator import ILCSimulator
 
     sim = DigitalSimulator(sample_rate=250.0) if digital else ILCSimulator(n_samples=201)
     gains = np.array([RIDGE, PAPER, WILD]) if digital else np.array([PAPER, WILD, PAPER])

@@ -10,8 +10,8 @@ harness also compared y, q, tau, u_next, stats and status byte for byte over abo
 import numpy as np
 import pytest
 
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.learning_run import LearningRun
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.learning_run import LearningRun
 
 RIDGE = (3000.0, 80.0, 3000.0, 40.0)
 OFFSET = (0.9e-5, 1.7e-5)  # [rad] encoder zero offsets within one count

@@ -4,7 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ilc_gym.env_bench import bench_env
+from ilc_gym.bench.env import bench_env
 
 ROOT = Path(__file__).resolve().parents[1]
 

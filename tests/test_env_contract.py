@@ -15,8 +15,8 @@ from gymnasium.utils.env_checker import check_env, data_equivalence
 
 import ilc_gym
 from ilc_gym import DIGITAL_ENV_ID, ENV_ID, ENV_IDS, PAPER_GAINS, run_ilc
-from ilc_gym.env import OBS_HIGH, OBS_LOW, TT3000ILCEnv, gains_to_action
-from ilc_gym.reward import RewardConfig, episode_return, trial_reward
+from ilc_gym.envs.ilc_env import OBS_HIGH, OBS_LOW, TT3000ILCEnv, gains_to_action
+from ilc_gym.envs.reward import RewardConfig, episode_return, trial_reward
 
 gym.register_envs(ilc_gym)
 each_env = pytest.mark.parametrize("env_id", ENV_IDS)

@@ -9,9 +9,9 @@ import pytest
 
 import ilc_gym
 from ilc_gym import ENV_ID, PAPER_GAINS, TT3000_ESTIMATED, VERTICAL_ENV_ID, ILCSimulator, run_ilc
-from ilc_gym.env import TT3000ILCEnv, gains_to_action
-from ilc_gym.mismatch import draw_model, heldout_models
-from ilc_gym.reward import RewardConfig
+from ilc_gym.envs.ilc_env import TT3000ILCEnv, gains_to_action
+from ilc_gym.envs.reward import RewardConfig
+from ilc_gym.physics.mismatch import draw_model, heldout_models
 
 gym.register_envs(ilc_gym)
 PAPER_ACTION = gains_to_action(PAPER_GAINS)

@@ -1,4 +1,4 @@
-"""ilc_gym.family: ranges, the fixed held-out split, and the draw -> physics mapping."""
+"""ilc_gym.physics.family: ranges, the fixed held-out split, and the draw -> physics mapping."""
 
 import dataclasses
 import math
@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from ilc_gym import family
-from ilc_gym.family import DEFAULT_FAMILY as CFG
-from ilc_gym.params import TT3000_ESTIMATED, TT3000_STANDARD
-from ilc_gym.trajectory import paper_trajectory
+from ilc_gym.physics import family
+from ilc_gym.physics.family import DEFAULT_FAMILY as CFG
+from ilc_gym.physics.params import TT3000_ESTIMATED, TT3000_STANDARD
+from ilc_gym.physics.trajectory import paper_trajectory
 
 
 def test_training_draws_respect_every_range():
@@ -54,7 +54,7 @@ def test_heldout_draws_are_fixed_across_calls_and_processes():
     here = [d.to_dict() for d in family.heldout_draws()]
     family.heldout_draws.cache_clear()
     assert [d.to_dict() for d in family.heldout_draws()] == here
-    code = ("from ilc_gym import family; import json; "
+    code = ("from ilc_gym.physics import family; import json; "
             "print(json.dumps([d.to_dict() for d in family.heldout_draws()]))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     import json
@@ -149,7 +149,7 @@ def test_scaled_trajectory_is_the_same_path_faster_and_larger():
 
 
 def test_a_draw_builds_and_runs_on_the_sampled_data_simulator():
-    from ilc_gym.digital import DigitalSimulator
+    from ilc_gym.sim.digital import DigitalSimulator
 
     d = family.heldout_draw(2)
     kw = family.digital_kwargs(d)

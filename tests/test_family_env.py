@@ -7,11 +7,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ilc_gym  # noqa: F401  (registers the env ids)
-from agents.budget import BudgetedEnv
-from ilc_gym import family
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.simulator import ILCSimulator
-from ilc_gym.vector_env import TT3000ILCVectorEnv
+from agents.tuners.budget import BudgetedEnv
+from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
+from ilc_gym.physics import family
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.simulator import ILCSimulator
 
 DIGITAL = "TT3000DigitalILC-v0"
 V0 = "TT3000ILC-v0"

@@ -20,8 +20,8 @@ import pytest
 
 pytest.importorskip("optuna")
 
-from agents.compare import main as compare_main
-from agents.optuna_tuner import OptunaTuner, StudyBusy
+from agents.study.compare import main as compare_main
+from agents.tuners.optuna_tuner import OptunaTuner, StudyBusy
 
 ENV = {"n_samples": 201, "budget": 10}
 #: 4 quick jobs (heuristic, grid) then 2 Optuna jobs of ~20 trials each
@@ -230,7 +230,7 @@ def test_two_concurrent_tunes_on_one_sqlite_storage_never_lose_trials(tmp_path):
 def test_a_live_lock_makes_the_second_tuner_refuse(tmp_path):
     import optuna
 
-    from agents.base import EnvConfig
+    from agents.tuners.protocol import EnvConfig
 
     tuner = OptunaTuner("tpe", out_dir=tmp_path)
     name = tuner.default_study_name(0, 100, EnvConfig.from_env_kwargs(ENV))
@@ -277,8 +277,8 @@ def test_ctrl_c_inside_optuna_finishes_the_trial_then_stops_and_a_second_one_abo
 ):
     """The first SIGINT is deferred to the end of the trial under way (so it never lands
     inside Optuna's storage calls); the lock is released; a second SIGINT raises at once."""
-    from agents.budget import BudgetedEnv
-    from agents.optuna_tuner import _deferred_sigint
+    from agents.tuners.budget import BudgetedEnv
+    from agents.tuners.optuna_tuner import _deferred_sigint
 
     real = BudgetedEnv.evaluate
     calls = []

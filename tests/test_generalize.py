@@ -8,15 +8,15 @@ import json
 import numpy as np
 import pytest
 
-from agents.base import EnvConfig, TuningResult
-from agents.budget import task_constants
-from agents.evaluate import evaluate
-from agents.generalize import generalize_from
-from ilc_gym.mismatch import heldout_models
-from ilc_gym.model import make_model
-from ilc_gym.params import TT3000_ESTIMATED
-from ilc_gym.reward import RewardConfig, episode_return
-from ilc_gym.simulator import ILCSimulator
+from agents.study.generalize import generalize_from
+from agents.tuners.budget import task_constants
+from agents.tuners.evaluate import evaluate
+from agents.tuners.protocol import EnvConfig, TuningResult
+from ilc_gym.envs.reward import RewardConfig, episode_return
+from ilc_gym.physics.mismatch import heldout_models
+from ilc_gym.physics.model import make_model
+from ilc_gym.physics.params import TT3000_ESTIMATED
+from ilc_gym.sim.simulator import ILCSimulator
 
 ENV = {"n_samples": 201, "budget": 10}
 CONST = np.array([1.0, 8.0, 2.0, 8.0])
@@ -97,7 +97,7 @@ def test_generalization_from_a_folder_without_results_raises(tmp_path):
 
 def test_closed_loop_rollout_of_a_saved_rl_model_adds_policy_rows(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from agents.compare import main as compare_main
+    from agents.study.compare import main as compare_main
 
     out = tmp_path / "cmp"
     assert compare_main(["--methods", "ppo", "--budget", "32", "--seeds", "0", "--out", str(out),

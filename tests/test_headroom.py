@@ -1,4 +1,4 @@
-"""``ilc-gym headroom`` (agents.headroom): tiny-size end to end, resume, and the
+"""``ilc-gym headroom`` (agents.study.headroom): tiny-size end to end, resume, and the
 done-when test of issue 12 point 4: the held-out draws are fixed and never seen in
 training."""
 
@@ -8,11 +8,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents import headroom
-from agents.headroom import HeadroomConfig, main
-from agents.headroom_report import share_ci
-from ilc_gym import family
-from ilc_gym.robot_family import RobotFamily
+from agents.study import headroom
+from agents.study.headroom import HeadroomConfig, main
+from agents.study.headroom_report import share_ci
+from ilc_gym.envs.robot_family import RobotFamily
+from ilc_gym.physics import family
 
 TINY = ["--n-heldout", "2", "--n-train", "1", "--n-rule-pool", "2", "--eval-seeds", "1",
         "--popsize", "2", "--robust-generations", "0", "--oracle-generations", "1",

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ilc_gym import kernel
-from ilc_gym.bench import DEFAULT_PROBE, BenchConfig, bench_simulator, load_probe
-from ilc_gym.gains import PAPER_GAINS
-from ilc_gym.simulator import ILCSimulator
+from ilc_gym.bench.simulator import DEFAULT_PROBE, BenchConfig, bench_simulator, load_probe
+from ilc_gym.common.gains import PAPER_GAINS
+from ilc_gym.sim import kernel
+from ilc_gym.sim.simulator import ILCSimulator
 
 
 def _trial(fn, sim, pt, pe, u, w, gains, ext, noise):

@@ -8,8 +8,8 @@ import pytest
 
 pytest.importorskip("optuna")
 
-from agents import ladder
-from agents.jobstore import JobStore, write_json_atomic
+from agents.study import ladder
+from agents.study.jobstore import JobStore, write_json_atomic
 
 #: a coarse grid and 10-trial episodes keep each run well under a second
 ENV = {"n_samples": 201, "budget": 10}

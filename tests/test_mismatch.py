@@ -1,10 +1,10 @@
-"""Mismatch randomization draws (ilc_gym.mismatch)."""
+"""Mismatch randomization draws (ilc_gym.physics.mismatch)."""
 
 import numpy as np
 import pytest
 
 from ilc_gym import TT3000_ESTIMATED
-from ilc_gym.mismatch import draw_model, heldout_models
+from ilc_gym.physics.mismatch import draw_model, heldout_models
 
 
 def test_draws_stay_within_the_spread_and_are_seeded():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ilc_gym import TT3000_ESTIMATED, TT3000_STANDARD, convergence_condition
-from ilc_gym.model import Planar2LinkModel
-from ilc_gym.params import VERTICAL_2LINK_STANDARD, ArmParams, get_params
+from ilc_gym.physics.model import Planar2LinkModel
+from ilc_gym.physics.params import VERTICAL_2LINK_STANDARD, ArmParams, get_params
 
 
 @pytest.mark.parametrize("params", [TT3000_STANDARD, TT3000_ESTIMATED])

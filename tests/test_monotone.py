@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import ilc_gym
-from agents.base import EnvConfig
+from agents.tuners.protocol import EnvConfig
 from ilc_gym import ENV_ID, PAPER_GAINS, gains_to_action
-from ilc_gym.reproduce import MONO_ATOL
-from ilc_gym.reward import MONOTONE_TOL_FACTOR, is_monotone, monotone_step
+from ilc_gym.envs.reward import MONOTONE_TOL_FACTOR, is_monotone, monotone_step
+from ilc_gym.reproduce.paper import MONO_ATOL
 
 gym.register_envs(ilc_gym)
 

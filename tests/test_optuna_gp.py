@@ -12,8 +12,8 @@ import pytest
 optuna = pytest.importorskip("optuna")
 pytest.importorskip("torch")
 
-from agents.cli import main as tune_main  # noqa: E402
-from agents.optuna_tuner import OptunaTuner  # noqa: E402
+from agents.study.tune import main as tune_main  # noqa: E402
+from agents.tuners.optuna_tuner import OptunaTuner  # noqa: E402
 
 #: the optimum of the synthetic problem, in gain units (log-space quadratic)
 X_STAR = (3.0, 0.2)

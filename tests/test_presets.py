@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from agents.base import EnvConfig
-from agents.budget import BudgetedEnv
-from agents.cli import main as tune_main
-from agents.compare import main as compare_main
-from agents.evaluate import evaluate
-from agents.heuristic import HeuristicTuner
-from agents.presets import LIMITS_JOINT, LIMITS_TORQUE, PRESETS, resolve_env_kwargs
+from agents.study.compare import main as compare_main
+from agents.study.tune import main as tune_main
+from agents.tuners.budget import BudgetedEnv
+from agents.tuners.evaluate import evaluate
+from agents.tuners.heuristic import HeuristicTuner
+from agents.tuners.presets import LIMITS_JOINT, LIMITS_TORQUE, PRESETS, resolve_env_kwargs
+from agents.tuners.protocol import EnvConfig
 
 SMALL = {"n_samples": 201, "budget": 10}
 

@@ -36,7 +36,7 @@ def test_changelog_records_the_version_and_every_registered_env_id():
 
 
 def test_the_paper_is_cited_not_pointed_to_by_a_path_outside_the_repository():
-    for path in ("README.md", "ilc_gym/paper_reproduction.md.in",
+    for path in ("README.md", "ilc_gym/reproduce/paper_reproduction.md.in",
                  "experiments/results/paper_reproduction.md"):  # fmt: skip
         text = (ROOT / path).read_text()
         assert "shared/paper" not in text, path

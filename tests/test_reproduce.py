@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from ilc_gym import TT3000_ESTIMATED, TT3000_STANDARD, convergence_condition
-from ilc_gym.reproduce import VARIANTS, check, main, monotone, monotone_above_floor
-from ilc_gym.reproduce_report import agreement_counts
+from ilc_gym.reproduce.paper import VARIANTS, check, main, monotone, monotone_above_floor
+from ilc_gym.reproduce.report import agreement_counts
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY = ROOT / "experiments/results/paper/summary.json"

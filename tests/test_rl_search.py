@@ -1,4 +1,4 @@
-"""``ilc-gym rl-search`` on a tiny budget writes a YAML that agents/rl.py accepts."""
+"""``ilc-gym rl-search`` on a tiny budget writes a YAML that agents/tuners/rl.py accepts."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents import rl_search
-from agents.rl import RLTuner, load_hyperparams
+from agents.study import rl_search
+from agents.tuners.rl import RLTuner, load_hyperparams
 
 ENV = {"n_samples": 201, "budget": 10}
 
@@ -57,7 +57,7 @@ def test_overlapping_seeds_are_refused(tmp_path):
 
 
 def test_refused_combinations_are_pruned_not_fatal(tmp_path, monkeypatch):
-    from agents import rl
+    from agents.tuners import rl
 
     def refuse(self, budget, seed, env_kwargs):
         raise ValueError("batch_size > buffer")

@@ -7,8 +7,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.evaluate import evaluate
-from agents.rl import RLTuner, load_hyperparams, load_model
+from agents.tuners.evaluate import evaluate
+from agents.tuners.rl import RLTuner, load_hyperparams, load_model
 
 ENV = {"n_samples": 201, "budget": 10}
 

@@ -8,7 +8,7 @@ pytest.importorskip("stable_baselines3")
 
 import torch
 
-from agents.rl import DEFAULT_TORCH_THREADS, RLTuner, torch_threads
+from agents.tuners.rl import DEFAULT_TORCH_THREADS, RLTuner, torch_threads
 
 
 def test_torch_threads_is_scoped_and_none_leaves_torch_alone():
@@ -21,7 +21,7 @@ def test_torch_threads_is_scoped_and_none_leaves_torch_alone():
 
 
 def test_every_agent_trains_on_one_thread_whatever_the_machine():
-    # PPO's bits change with the thread count, SAC's and TD3's do not (see agents/rl.py)
+    # PPO's bits change with the thread count, SAC's and TD3's do not (see agents/tuners/rl.py)
     assert DEFAULT_TORCH_THREADS == {"ppo": 1, "sac": 1, "td3": 1}
     assert RLTuner("sac").torch_threads == 1 and RLTuner("ppo").torch_threads == 1
     assert RLTuner("ppo", torch_threads=None).torch_threads is None

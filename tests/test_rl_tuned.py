@@ -6,10 +6,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.cli import METHODS, make_tuner, run_tuner
-from agents.compare import ALL_METHODS, METHOD_CHOICES, TUNED_METHODS
-from agents.jobs import tuned_hyperparams_sha256
-from agents.rl import load_hyperparams
+from agents.study.compare import ALL_METHODS, METHOD_CHOICES, TUNED_METHODS
+from agents.study.executors import tuned_hyperparams_sha256
+from agents.study.tune import METHODS, make_tuner, run_tuner
+from agents.tuners.rl import load_hyperparams
 
 DIGITAL = "TT3000DigitalILC-v0"
 #: a short digital task: 10-trial episodes, a tiny net (the YAML's other values stay)
@@ -67,7 +67,7 @@ def test_a_resume_refuses_tuned_runs_made_with_another_tuned_file(command, tmp_p
     --out must not be mixed into the new tables: the resume names them; --overwrite reruns."""
     import json
 
-    from agents import jobs
+    from agents.study import executors as jobs
     from ilc_gym.cli import main
 
     out = str(tmp_path / "o")

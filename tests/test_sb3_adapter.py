@@ -15,8 +15,8 @@ from stable_baselines3.common.vec_env import VecMonitor
 import ilc_gym
 from agents.sb3_vec import SB3BatchedVecEnv, make_sb3_vec_env
 from ilc_gym import ENV_ID, PAPER_GAINS
-from ilc_gym.env import TT3000ILCEnv, gains_to_action
-from ilc_gym.vector_env import TT3000ILCVectorEnv
+from ilc_gym.envs.ilc_env import TT3000ILCEnv, gains_to_action
+from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
 
 gym.register_envs(ilc_gym)
 

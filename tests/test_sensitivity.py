@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.sensitivity import constant_gain_returns, sensitivity_table
+from agents.study.sensitivity import constant_gain_returns, sensitivity_table
 
 RESULTS = Path(__file__).resolve().parents[1] / "experiments" / "results" / "digital"
 
@@ -47,7 +47,7 @@ def test_a_deterministic_env_gives_no_standard_error_ratio_instead_of_inf():
 def test_cli_scores_an_env_variant_and_records_it(tmp_path):
     # --env-kwargs reaches the env: the tachometer variant's returns differ from the
     # default task's on the same seeds, and both files name the variant
-    from agents.sensitivity import main
+    from agents.study.sensitivity import main
 
     variant = {"velocity": "ideal"}
     gains = ["3700", "107", "4000", "43"]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ilc_gym import ILCSimulator, run_ilc
-from ilc_gym.simulator import DEFAULT_DIVERGENCE_BOUND
+from ilc_gym.sim.simulator import DEFAULT_DIVERGENCE_BOUND
 
 
 def test_perfect_model_tracks_exactly_in_the_first_trial():

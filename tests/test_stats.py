@@ -1,10 +1,10 @@
-"""agents.stats: aggregates on hand-computed data, bootstrap coverage, determinism."""
+"""agents.study.stats: aggregates on hand-computed data, bootstrap coverage, determinism."""
 
 import numpy as np
 import pytest
 from scipy import stats as sps
 
-from agents import stats
+from agents.study import stats
 
 
 def test_iqm_of_hand_computed_data():

@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("optuna")
 
-from agents import study
+from agents.study import parts as study
 
 TINY = study.Part(
     "tiny_ladder",

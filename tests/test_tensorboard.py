@@ -12,7 +12,7 @@ pytest.importorskip("tensorboard")
 
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from agents.rl import RLTuner
+from agents.tuners.rl import RLTuner
 
 FAST_ENV = {"n_samples": 201, "budget": 10}
 
@@ -46,7 +46,7 @@ def test_tune_cli_tensorboard_option_writes_loadable_event_files(tmp_path):
 
 
 def test_tune_cli_tensorboard_option_creates_the_run_folder(tmp_path):
-    from agents.cli import main
+    from agents.study.tune import main
 
     assert main(["--method", "ppo", "--budget", "32", "--out", str(tmp_path / "out"),
                  "--tensorboard", str(tmp_path / "tb"), "--env-kwargs",

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 import ilc_gym
-from agents.base import BudgetExceeded, EnvConfig, TuningResult
-from agents.budget import BudgetedEnv, episode_seed, task_constants
-from agents.evaluate import evaluate
-from agents.grid import GridTuner, grid_levels, grid_points, levels_for_budget
-from agents.heuristic import HeuristicTuner, ladder
-from agents.optuna_tuner import OptunaTuner
+from agents.tuners.budget import BudgetedEnv, episode_seed, task_constants
+from agents.tuners.evaluate import evaluate
+from agents.tuners.grid import GridTuner, grid_levels, grid_points, levels_for_budget
+from agents.tuners.heuristic import HeuristicTuner, ladder
+from agents.tuners.optuna_tuner import OptunaTuner
+from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult
 
 # a coarse grid and short runs keep each tuner well under a second
 ENV = {"n_samples": 201, "budget": 10}
@@ -181,7 +181,7 @@ def test_evaluate_scores_gains_and_flags_floor_wiggle_as_tolerant_monotone():
 
 def test_policy_evaluation_runs_the_whole_horizon_past_the_registered_time_limit():
     # the registered TimeLimit is 40 trials; a 45-trial evaluation must not be cut at 40
-    from agents.evaluate import rollout_policy
+    from agents.tuners.evaluate import rollout_policy
 
     class Constant:
         def predict(self, obs, deterministic=True):
@@ -198,8 +198,8 @@ def test_play_reads_episodes_the_same_under_either_autoreset_mode(mode):
     including one that ends early (zero gains break the 'limits' preset at trial 0)."""
     from gymnasium.vector import AutoresetMode
 
-    from agents.budget import make_vec, replay
-    from agents.presets import resolve_env_kwargs
+    from agents.tuners.budget import make_vec, replay
+    from agents.tuners.presets import resolve_env_kwargs
 
     cfg = EnvConfig.from_env_kwargs(resolve_env_kwargs("limits", NOISY))
     space, _, bound = task_constants(cfg)

@@ -1,4 +1,4 @@
-"""Every numeric setting is range-checked in one place (``ilc_gym.validate``).
+"""Every numeric setting is range-checked in one place (``ilc_gym.common.validate``).
 
 A table of bad inputs must each raise ValueError or TypeError naming the parameter;
 every accepted extreme setting must keep obs, reward and info finite.
@@ -14,9 +14,9 @@ import pytest
 
 import ilc_gym
 from ilc_gym import ENV_ID, GainSpace, ILCSimulator, gains_to_action, run_ilc
-from ilc_gym.env import TT3000ILCEnv
-from ilc_gym.reward import RewardConfig
-from ilc_gym.validate import ENV_RANGES, ParameterTypeError, check_int, check_real
+from ilc_gym.common.validate import ENV_RANGES, ParameterTypeError, check_int, check_real
+from ilc_gym.envs.ilc_env import TT3000ILCEnv
+from ilc_gym.envs.reward import RewardConfig
 
 FAST = {"n_samples": 101}
 

@@ -10,8 +10,8 @@ from gymnasium.vector import AutoresetMode
 
 import ilc_gym
 from ilc_gym import DIGITAL_ENV_ID, ENV_ID, PAPER_GAINS, VERTICAL_ENV_ID
-from ilc_gym.env import TT3000ILCEnv, gains_to_action
-from ilc_gym.vector_env import TT3000ILCVectorEnv
+from ilc_gym.envs.ilc_env import TT3000ILCEnv, gains_to_action
+from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
 
 gym.register_envs(ilc_gym)
 

@@ -21,11 +21,11 @@ read back, unfinished ones restart from scratch), and gives the same ``results.j
 and ``summary.csv`` byte for byte; Ctrl-C stops with one line saying how many jobs were
 kept and the command that resumes. An ``--out`` of another command is refused unless
 ``--overwrite`` (which clears it). ``--executor local|process|ray`` chooses where the
-jobs run (:mod:`agents.jobs`); the results do not depend on it.
+jobs run (:mod:`agents.study.executors`); the results do not depend on it.
 
-Variants: ``--preset NAME`` (:mod:`agents.presets`) and/or ``--env-kwargs JSON``
+Variants: ``--preset NAME`` (:mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON``
 reach every tuner and the evaluation. Generalization to held-out model mismatch
-(:mod:`agents.generalize`): ``--generalize`` after the comparison, or
+(:mod:`agents.study.generalize`): ``--generalize`` after the comparison, or
 ``--generalize-from DIR`` on an existing comparison's ``results.json`` (no tuning),
 write ``generalization.{md,csv,json,png}`` to ``--out``.
 
@@ -53,10 +53,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.base import TuningResult
-from agents.cli import RL_METHODS, add_env_arguments, check_budget, env_kwargs_from_args
-from agents.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
-from agents.jobs import (
+from agents.study.executors import (
     EXECUTORS,
     atomic_write_text,
     check_out_dir,
@@ -65,7 +62,10 @@ from agents.jobs import (
     run_jobs,
     tuned_algo,
 )
-from ilc_gym.cli_common import Parser, UsageError, guarded
+from agents.study.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
+from agents.study.tune import RL_METHODS, add_env_arguments, check_budget, env_kwargs_from_args
+from agents.tuners.protocol import TuningResult
+from ilc_gym.common.cli import Parser, UsageError, guarded
 
 __all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
            "run_comparison"]  # fmt: skip
@@ -96,7 +96,8 @@ def job_specs(
     env_kwargs: dict[str, Any] | None = None,
     rl_overrides: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """The (method, seed) jobs of a comparison as plain dicts (:func:`agents.jobs.run_job`).
+    """The (method, seed) jobs of a comparison as plain dicts
+    (:func:`agents.study.executors.run_job`).
 
     Each Optuna job has its own SQLite file ``optuna/<job>.db`` and each RL job its own
     run folder ``runs/<job>``, so jobs share no file and run in any order or in parallel.
@@ -381,7 +382,7 @@ def _parser() -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym compare`` (one error path: :mod:`ilc_gym.cli_common`)."""
+    """Entry point of ``ilc-gym compare`` (one error path: :mod:`ilc_gym.common.cli`)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     return guarded("ilc-gym compare", _main, argv)
 

@@ -30,7 +30,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ilc_gym.cli_common import UsageError, writable_dir
+from ilc_gym.common.cli import UsageError, writable_dir
 
 __all__ = [
     "EXECUTORS",
@@ -145,8 +145,8 @@ def run_job(spec: dict[str, Any]) -> dict[str, Any]:
     storage (SQLite URL or None), run_dir (RL model folder or None). A pure function
     of ``spec``, so it can run in this process, a pool worker or a Ray task.
     """
-    from agents.cli import run_tuner
-    from agents.evaluate import evaluate
+    from agents.study.tune import run_tuner
+    from agents.tuners.evaluate import evaluate
 
     method = spec["method"]
     base, mode = (

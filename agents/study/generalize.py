@@ -2,13 +2,13 @@
 
 Every method's result, tuned on the nominal controller model (Table 1's estimated
 set), is replayed on the env's fixed held-out set of mismatch draws
-(``mismatch_split="heldout"``, :func:`ilc_gym.mismatch.heldout_models`: each model
-parameter scaled by 1 + spread U(-1, 1), seed :data:`ilc_gym.mismatch.HELDOUT_SEED`),
+(``mismatch_split="heldout"``, :func:`ilc_gym.physics.mismatch.heldout_models`: each model
+parameter scaled by 1 + spread U(-1, 1), seed :data:`ilc_gym.physics.mismatch.HELDOUT_SEED`),
 with the plant unchanged. It runs on the same path as the tuners and the referee
-(:func:`agents.budget.replay` on the batched vector env, every (result, draw) pair
+(:func:`agents.tuners.budget.replay` on the batched vector env, every (result, draw) pair
 a sub-env, ``reset(seed=eval_seed, options={"mismatch_index": k})``), so the env's
 other options (limits, noise, load) apply as they do in tuning and evaluation, and
-the spread-0 row equals :func:`agents.evaluate.evaluate`.
+the spread-0 row equals :func:`agents.tuners.evaluate.evaluate`.
 
 RL results are replayed as their nominal gain schedule, open loop: a closed-loop
 policy could react to the mismatch through its observations, which this replay does
@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.base import EnvConfig, TuningResult
-from agents.budget import make_vec, replay, summary, task_constants
-from ilc_gym.mismatch import HELDOUT_SEED
+from agents.tuners.budget import make_vec, replay, summary, task_constants
+from agents.tuners.protocol import EnvConfig, TuningResult
+from ilc_gym.physics.mismatch import HELDOUT_SEED
 
 __all__ = [
     "DEFAULT_N_DRAWS",
@@ -151,8 +151,8 @@ def generalize_policies(
     Rows without a saved model (non-RL methods, or RL run without ``out_dir``) are
     skipped; a listed model file that is missing raises ``ValueError``.
     """
-    from agents.evaluate import rollout_episodes
-    from agents.rl import load_model
+    from agents.tuners.evaluate import rollout_episodes
+    from agents.tuners.rl import load_model
 
     runs: list[dict[str, Any]] = []
     todo = []

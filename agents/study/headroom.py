@@ -1,6 +1,6 @@
 """``ilc-gym headroom``: where can learning to tune pay on a family of robots?
 
-On the robot family of :mod:`ilc_gym.family` (env option ``robot_family``, digital task
+On the robot family of :mod:`ilc_gym.physics.family` (env option ``robot_family``, digital task
 by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1``:
 
 1. **robust** constant gains: CMA-ES (the ``cmaes`` package, Optuna's CMA-ES backend,
@@ -18,9 +18,9 @@ by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1
    softer gains from trial 1 on. Soft gains (one of :data:`SOFT_FACTORS` x robust) and
    theta are fitted on ``n_rule_pool`` training robots (seeds ``RULE_SEED + j``) only;
 4. **tuners from scratch** on each held-out draw with ``tuner_budget`` trials
-   (:func:`agents.cli.run_tuner`, env kwargs selecting the draw), and **meta-trained
+   (:func:`agents.study.tune.run_tuner`, env kwargs selecting the draw), and **meta-trained
    RL** (``meta_methods``, default PPO): each agent trained on ``robot_family="train"``
-   for ``ppo_timesteps`` steps (:func:`agents.cli.make_tuner`, so ``ppo-tuned`` etc. use
+   for ``ppo_timesteps`` steps (:func:`agents.study.tune.make_tuner`, so ``ppo-tuned`` etc. use
    the hyperparameters that ``ilc-gym rl-search`` found on training robots), then
    deployed on every held-out draw with no further tuning (its deterministic policy
    chooses each trial's gains from the observations). Row ``<method>-meta``.
@@ -29,12 +29,12 @@ Every method is then scored on the same ``eval_seeds`` episodes per draw (seeds
 ``EVAL_SEED + j``: common encoder offsets and noise, disjoint from every search seed),
 so the oracle's search luck does not count. Headroom = oracle - robust per draw; a
 method's gain = method - robust; its share = mean gain / mean headroom. Everything
-reaches the task through the env (:func:`agents.budget.replay` / ``play``).
+reaches the task through the env (:func:`agents.tuners.budget.replay` / ``play``).
 
 Outputs in ``--out``: ``headroom.md`` (tables), ``headroom.json`` (every number),
 ``oracle_gains.json`` (the per-draw oracles), ``headroom.png`` (headroom per draw
 against the draw's peak torque ratio, and the performance profile), ``command.txt``;
-finished pieces under ``jobs/`` (atomic JSON, :class:`agents.jobstore.JobStore`), so
+finished pieces under ``jobs/`` (atomic JSON, :class:`agents.study.jobstore.JobStore`), so
 rerunning the same command resumes it.
 """
 
@@ -50,11 +50,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import EnvConfig
-from agents.budget import make_vec, play, replay, task_constants
-from agents.jobs import check_out_dir, prepare_out
-from agents.jobstore import JobStore
-from ilc_gym.cli_common import Parser
+from agents.study.executors import check_out_dir, prepare_out
+from agents.study.jobstore import JobStore
+from agents.tuners.budget import make_vec, play, replay, task_constants
+from agents.tuners.protocol import EnvConfig
+from ilc_gym.common.cli import Parser
 
 __all__ = [
     "DIGITAL_ID",
@@ -84,7 +84,7 @@ class HeadroomConfig:
     env_id: str = DIGITAL_ID
     """the task (``robot_family`` is set by the study)"""
     n_heldout: int = 16
-    """held-out draws 0 .. n_heldout - 1 of the fixed set (ilc_gym.family)"""
+    """held-out draws 0 .. n_heldout - 1 of the fixed set (ilc_gym.physics.family)"""
     n_train: int = 8
     """training robots of the robust gains' objective"""
     n_rule_pool: int = 24
@@ -111,7 +111,7 @@ class HeadroomConfig:
     """training steps (ILC trials) of every meta-trained RL agent on training robots (named
     for the first one, PPO); 0: no meta-trained RL"""
     meta_methods: tuple[str, ...] = ("ppo",)
-    """RL methods (:data:`agents.cli.RL_METHODS`) meta-trained on training robots; more
+    """RL methods (:data:`agents.study.tune.RL_METHODS`) meta-trained on training robots; more
     may be added on a rerun (the pieces already run are kept)"""
     horizon: int = field(default=40, init=False)
     """trials per episode (the env's default budget)"""
@@ -301,7 +301,7 @@ def oracle_piece(
 
 def tuner_piece(cfg: HeadroomConfig, method: str, i: int) -> dict[str, Any]:
     """``method`` tuning held-out draw ``i`` from scratch within ``tuner_budget``."""
-    from agents.cli import run_tuner
+    from agents.study.tune import run_tuner
 
     res = run_tuner(method, cfg.tuner_budget, cfg.tuner_seed, cfg.env_kwargs("heldout", i))
     g = np.asarray(res.gains)
@@ -320,7 +320,7 @@ def _meta_key(method: str) -> str:
 
 def meta_piece(cfg: HeadroomConfig, out: Path, method: str = "ppo") -> dict[str, Any]:
     """RL ``method`` meta-trained on training robots (``robot_family="train"``); model saved."""
-    from agents.cli import make_tuner
+    from agents.study.tune import make_tuner
 
     tuner = make_tuner(method, out_dir=out / _meta_dir(method))
     res = tuner.tune(cfg.ppo_timesteps + cfg.horizon, cfg.tuner_seed, cfg.env_kwargs("train"))
@@ -353,7 +353,7 @@ def eval_piece(
     policy: Any | None,
 ) -> dict[str, Any]:  # fmt: skip
     """Every method's returns on draw ``i``'s evaluation episodes (common seeds)."""
-    from ilc_gym import family
+    from ilc_gym.physics import family
 
     seeds = [EVAL_SEED + j for j in range(cfg.eval_seeds)]
     kw = cfg.env_kwargs("heldout", i)
@@ -413,7 +413,7 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
 
     def policy(m: str = "ppo") -> Any | None:  # loaded only when an evaluation needs it
         if m in trained and m not in policies:
-            from agents.rl import load_model
+            from agents.tuners.rl import load_model
 
             policies[m] = load_model(out / trained[m]["model_path"], m.removesuffix("-tuned"))
         return policies.get(m)
@@ -442,7 +442,7 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym headroom``."""
-    from agents.headroom_report import write_outputs
+    from agents.study.headroom_report import write_outputs
 
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym headroom", description=__doc__,
@@ -455,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
                        help=f"(default {getattr(d, name)})")  # fmt: skip
     p.add_argument("--tuners", nargs="*", default=list(d.tuners), choices=[*TUNERS, "optuna-gp"])
-    from agents.cli import RL_METHODS
+    from agents.study.tune import RL_METHODS
 
     p.add_argument(
         "--meta-methods", nargs="*", default=list(d.meta_methods), choices=RL_METHODS,
@@ -468,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     ints = {k: getattr(args, k) for k in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds",
             "popsize", "robust_generations", "oracle_generations", "oracle_seeds",
             "tuner_budget", "tuner_seed", "ppo_timesteps")}  # fmt: skip
-    from ilc_gym.family import DEFAULT_FAMILY
+    from ilc_gym.physics.family import DEFAULT_FAMILY
 
     if not 1 <= args.n_heldout <= DEFAULT_FAMILY.n_heldout:
         p.error(f"--n-heldout must lie in [1, {DEFAULT_FAMILY.n_heldout}]")

@@ -1,6 +1,6 @@
-"""Tables, JSON and plots of ``ilc-gym headroom`` (:mod:`agents.headroom`).
+"""Tables, JSON and plots of ``ilc-gym headroom`` (:mod:`agents.study.headroom`).
 
-Two kinds of interval, both 95 % percentile bootstraps from :mod:`agents.stats`:
+Two kinds of interval, both 95 % percentile bootstraps from :mod:`agents.study.stats`:
 
 - **over draws** (the family question: would another sample of robots give the same
   number?): per-draw values (mean over the evaluation seeds) resampled across draws,
@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.jobs import atomic_write_text
-from agents.jobstore import JobStore, write_json_atomic
-from agents.stats import iqm, mean, performance_profile, stratified_bootstrap_ci
+from agents.study.executors import atomic_write_text
+from agents.study.jobstore import JobStore, write_json_atomic
+from agents.study.stats import iqm, mean, performance_profile, stratified_bootstrap_ci
 
 __all__ = ["share_ci", "summarize", "write_outputs"]
 

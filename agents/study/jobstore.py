@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.jobs import atomic_write_text
+from agents.study.executors import atomic_write_text
 
 __all__ = ["JobStore", "write_json_atomic"]
 

@@ -1,18 +1,18 @@
 """``ilc-gym ladder``: every tuner at several trial budgets, and its trials-to-target.
 
 Each (method, budget, seed) is one independent tuner run with that budget, scored by
-the referee (:func:`agents.evaluate.evaluate`). The budgets default to 200, 1,000,
+the referee (:func:`agents.tuners.evaluate.evaluate`). The budgets default to 200, 1,000,
 5,000 and 20,000 ILC trials, with 10 seeds at budgets up to 1,000 and 5 above
 (``--seeds``, ``--seeds-large``, ``--small-max``). Every finished run is written at
 once, atomically, to ``<out>/jobs/<method>__b<budget>__s<seed>.json``
-(:class:`agents.jobstore.JobStore`); a rerun with the same ``--out`` skips the
+(:class:`agents.study.jobstore.JobStore`); a rerun with the same ``--out`` skips the
 finished runs, so a ladder stopped at any point resumes where it was. ``--shard K/N``
 lets N processes (e.g. one per core) share one ``--out``.
 
 Why a subcommand of its own and not ``compare --budgets``: ``compare`` is built
 around one budget (its table, plots and ``results.json`` are per budget) and is being
 given its own resume; the ladder's outputs are per budget *and* across budgets, and
-its runs are resumable jobs. Both use :mod:`agents.jobstore`, so ``compare
+its runs are resumable jobs. Both use :mod:`agents.study.jobstore`, so ``compare
 --budgets`` can later become a call of :func:`run_ladder`.
 
 **Best known and target.** The best return known for the task is the maximum of (a)
@@ -52,10 +52,10 @@ from typing import Any
 
 import numpy as np
 
-from agents import stats
-from agents.base import EnvConfig
-from agents.jobstore import JobStore, write_json_atomic
-from ilc_gym.cli_common import Parser
+from agents.study import stats
+from agents.study.jobstore import JobStore, write_json_atomic
+from agents.tuners.protocol import EnvConfig
+from ilc_gym.common.cli import Parser
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -151,8 +151,8 @@ def run_job(
     rl_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One tuner run and its referee score, as a JSON-friendly record."""
-    from agents.cli import run_tuner
-    from agents.evaluate import evaluate
+    from agents.study.tune import run_tuner
+    from agents.tuners.evaluate import evaluate
 
     base, mode = (method[: -len("-inc")], "increment") if method.endswith("-inc") else (
         method, "absolute")  # fmt: skip
@@ -193,13 +193,13 @@ def run_ladder(
     """Run (or resume) the jobs of ``cfg`` under ``out``; return their records.
 
     Finished jobs (their files under ``out/jobs``) are skipped. The others run on
-    ``executor`` (:func:`agents.jobs.run_jobs`: ``"local"``, a ``"process"`` pool of
+    ``executor`` (:func:`agents.study.executors.run_jobs`: ``"local"``, a ``"process"`` pool of
     ``workers``, or ``"ray"`` tasks, on the cluster at ``address`` if given); each
     result is written by this process the moment it arrives, and a result does not
     depend on where its job ran. ``shard=(k, n)`` keeps only every n-th job from the
     k-th on, so that n independent processes can share one ``out``.
     """
-    from agents.jobs import check_tuned_result, run_jobs
+    from agents.study.executors import check_tuned_result, run_jobs
 
     k, n = shard
     if not (isinstance(k, int) and isinstance(n, int) and 0 <= k < n):
@@ -236,7 +236,7 @@ def run_ladder(
 def best_known(records: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> tuple[float, str]:
     """(best known return, its source): reference gains of the env id (those inside the
     env's gain box), or a ladder run."""
-    from agents.evaluate import evaluate
+    from agents.tuners.evaluate import evaluate
 
     cfg = EnvConfig.from_env_kwargs(env_kwargs)
     g_max = float(cfg.env_kwargs.get("g_max", 20.0))  # a tuner cannot leave the gain box
@@ -395,9 +395,9 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym ladder``."""
-    from agents.cli import add_env_arguments, env_kwargs_from_args
-    from agents.compare import ALL_METHODS, METHOD_CHOICES
-    from agents.jobs import EXECUTORS, prepare_out
+    from agents.study.compare import ALL_METHODS, METHOD_CHOICES
+    from agents.study.executors import EXECUTORS, prepare_out
+    from agents.study.tune import add_env_arguments, env_kwargs_from_args
 
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym ladder", description=__doc__,

@@ -29,8 +29,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.jobs import atomic_write_text
-from ilc_gym.cli_common import Parser
+from agents.study.executors import atomic_write_text
+from ilc_gym.common.cli import Parser
 
 __all__ = ["PARTS", "Part", "index", "main", "mark_finished", "run_part", "state"]
 

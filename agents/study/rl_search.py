@@ -2,25 +2,25 @@
 
 rl-zoo3 (``rl_zoo3/hyperparams_opt.py``) tunes every agent before it reports a number;
 this copies its idea without depending on it (rl-zoo3 brings its own training scripts,
-plots and pins; the benchmark's budget accounting lives in :class:`agents.rl.RLTuner`). Each
+plots and pins; the benchmark's budget accounting lives in :class:`agents.tuners.rl.RLTuner`). Each
 Optuna trial samples hyperparameters from rl-zoo3's spaces (:func:`sample_params`),
 trains the agent from scratch with the benchmark's own tuner
-(:class:`agents.rl.RLTuner`) with a trial budget of ``--n-timesteps`` env steps (the
+(:class:`agents.tuners.rl.RLTuner`) with a trial budget of ``--n-timesteps`` env steps (the
 budget a tuner gets in ``compare``/``ladder``: training plus its one evaluation
 episode) on each **training seed**, and scores the trained policy by its mean
 deterministic episode return on separate **evaluation seeds** (the referee,
-:func:`agents.evaluate.evaluate`). With the robot family wired into the envs,
+:func:`agents.tuners.evaluate.evaluate`). With the robot family wired into the envs,
 ``--env-kwargs '{"robot_family": "train"}'`` searches on the family's training robots
 (a new training robot per episode, drawn from the episode's seed); held-out robots are
 never used here.
 
 Differences from rl-zoo3, and why:
 
-- no ``activation_fn`` (rl-zoo3 samples tanh/relu): ``agents/rl.py`` reads
+- no ``activation_fn`` (rl-zoo3 samples tanh/relu): ``agents/tuners/rl.py`` reads
   ``policy_kwargs`` from YAML as plain data and would need a name -> class mapping;
   SB3's default (tanh for PPO, relu for SAC/TD3) is kept;
 - TD3's noise is ``normal`` or none (rl-zoo3 also samples Ornstein-Uhlenbeck, which
-  ``agents/rl.py`` does not build);
+  ``agents/tuners/rl.py`` does not build);
 - no pruning: each trial is short, and a pruner would make the trial count depend on
   timing-free but order-dependent intermediate values;
 - the sampler is Optuna's TPE, seeded (rl-zoo3's default too); a combination that
@@ -40,7 +40,7 @@ stop a vector step short of the budget, the count is what was spent).
 
 Writes to ``--out``: ``<algo>.yml`` (the best trial's hyperparameters in the format of
 ``agents/hyperparams/*.yml``: one entry per env id, loadable with
-``agents.rl.load_hyperparams(algo, env_id, path)``), ``search.json`` (every trial),
+``agents.tuners.rl.load_hyperparams(algo, env_id, path)``), ``search.json`` (every trial),
 ``optuna.db`` (the study; a rerun with the same ``--out`` resumes it up to
 ``--n-trials``), ``command.txt`` and ``command.json`` (the search's settings: another
 search is refused in this ``--out`` unless ``--overwrite``). The files are written
@@ -61,9 +61,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.base import EnvConfig
-from agents.jobs import atomic_write_text, prepare_out
-from ilc_gym.cli_common import Parser
+from agents.study.executors import atomic_write_text, prepare_out
+from agents.tuners.protocol import EnvConfig
+from ilc_gym.common.cli import Parser
 
 __all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
 
@@ -106,7 +106,7 @@ def sample_params(algo: str, trial: Any) -> dict[str, Any]:
     }  # fmt: skip
     if algo == "td3":
         noise = trial.suggest_categorical("noise_type", ["normal", "none"])
-        # None (YAML null) overrides the default file's "normal": agents/rl.py adds no noise
+        # None (YAML null) overrides the default file's "normal": agents/tuners/rl.py adds no noise
         out["noise_type"] = "normal" if noise == "normal" else None
         out["noise_std"] = trial.suggest_float("noise_std", 0.0, 0.5)
     return out
@@ -145,8 +145,8 @@ def search(
     summary (best value and params, trials, ILC trials spent)."""
     import optuna
 
-    from agents.evaluate import evaluate
-    from agents.rl import RLTuner, load_hyperparams
+    from agents.tuners.evaluate import evaluate
+    from agents.tuners.rl import RLTuner, load_hyperparams
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
@@ -233,7 +233,7 @@ def search(
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym rl-search``."""
-    from agents.cli import add_env_arguments, env_kwargs_from_args
+    from agents.study.tune import add_env_arguments, env_kwargs_from_args
 
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym rl-search", description=__doc__,

@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import EnvConfig
-from agents.budget import make_vec, replay, task_constants
-from agents.jobs import atomic_write_text
-from ilc_gym.cli_common import Parser
-from ilc_gym.gains import GAIN_NAMES, PAPER_GAINS
+from agents.study.executors import atomic_write_text
+from agents.tuners.budget import make_vec, replay, task_constants
+from agents.tuners.protocol import EnvConfig
+from ilc_gym.common.cli import Parser
+from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 
 __all__ = ["FACTORS", "constant_gain_returns", "main", "sensitivity_table"]
 
@@ -41,7 +41,7 @@ def constant_gain_returns(
 ) -> np.ndarray:
     """Episode returns (G, S) of constant ``gains`` (G, 4), one episode per seed.
 
-    Runs on the tuners' and the referee's path (:func:`agents.budget.replay` on
+    Runs on the tuners' and the referee's path (:func:`agents.tuners.budget.replay` on
     ``gym.make_vec(env_id, num_envs=S)``): sub-env i resets with ``seeds[i]`` and every
     gain vector's episode uses the same seeds, so rows compare on equal draws.
     """
@@ -127,7 +127,7 @@ def _markdown(
 
 def _env_kwargs(p: Parser, env_id: str, text: str) -> dict[str, Any]:
     """``--env-kwargs`` parsed and checked by building the env once (errors name it)."""
-    from agents.presets import check_env_kwargs, resolve_env_kwargs
+    from agents.tuners.presets import check_env_kwargs, resolve_env_kwargs
 
     try:
         extra = json.loads(text)

@@ -1,6 +1,6 @@
 """``ilc-gym tune``: run one tuning policy on TT3000ILC-v0 (or a variant) and write its result.
 
-Variants: ``--preset NAME`` (see :mod:`agents.presets`) and/or ``--env-kwargs JSON``
+Variants: ``--preset NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON``
 (applied on top); ``"env_id"`` in them selects another registered env.
 """
 
@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.base import Tuner, TuningResult
-from agents.jobs import atomic_write_text, check_out_dir, prepare_out
-from ilc_gym.cli_common import Parser, UsageError, guarded, writable_file
+from agents.study.executors import atomic_write_text, check_out_dir, prepare_out
+from agents.tuners.protocol import Tuner, TuningResult
+from ilc_gym.common.cli import Parser, UsageError, guarded, writable_file
 
 __all__ = [
     "METHODS",
@@ -50,19 +50,19 @@ def make_tuner(
     in ``tensorboard``; others ignore both). ``<algo>-tuned`` is the RL agent with the
     hyperparameters of ``agents/hyperparams/tuned/<algo>.yml`` (``ilc-gym rl-search``)."""
     if method == "heuristic":
-        from agents.heuristic import HeuristicTuner
+        from agents.tuners.heuristic import HeuristicTuner
 
         return HeuristicTuner()
     if method == "grid":
-        from agents.grid import GridTuner
+        from agents.tuners.grid import GridTuner
 
         return GridTuner()
     if method in ("optuna-tpe", "optuna-cmaes", "optuna-gp"):
-        from agents.optuna_tuner import OptunaTuner
+        from agents.tuners.optuna_tuner import OptunaTuner
 
         return OptunaTuner(method.split("-")[1], storage=storage, out_dir=out_dir)
     if method in RL_METHODS:
-        from agents.rl import RLTuner
+        from agents.tuners.rl import RLTuner
 
         return RLTuner(
             method.removesuffix("-tuned"), action_mode, hyperparams=rl_overrides,
@@ -99,13 +99,13 @@ def run_tuner(
 
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
     """``--preset`` and ``--env-kwargs``, shared by ``tune`` and ``compare``."""
-    from agents.presets import PRESETS
+    from agents.tuners.presets import PRESETS
 
     p.add_argument(
         "--preset",
         default=None,
         choices=sorted(PRESETS),
-        help="named env variant (agents/presets.py); --env-kwargs apply on top",
+        help="named env variant (agents/tuners/presets.py); --env-kwargs apply on top",
     )
     p.add_argument(
         "--env-kwargs", default="{}",
@@ -117,10 +117,10 @@ def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -
     """The env kwargs of ``--preset`` + ``--env-kwargs``, checked by building the env once.
 
     Unknown keys, bad values and env ids that are not ilc_gym's raise
-    :class:`~ilc_gym.cli_common.UsageError` naming ``--env-kwargs`` (or ``--preset``),
+    :class:`~ilc_gym.common.cli.UsageError` naming ``--env-kwargs`` (or ``--preset``),
     before any computation.
     """
-    from agents.presets import check_env_kwargs, resolve_env_kwargs
+    from agents.tuners.presets import check_env_kwargs, resolve_env_kwargs
 
     try:
         kw = resolve_env_kwargs(args.preset, args.env_kwargs)
@@ -136,7 +136,7 @@ def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -
 
 def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) -> None:
     """Refuse a budget below one learning run (one episode) for a method that needs one."""
-    from agents.base import EnvConfig
+    from agents.tuners.protocol import EnvConfig
 
     horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
     runs = [m for m in methods if m.removesuffix("-inc") in ("heuristic", "grid")
@@ -173,7 +173,7 @@ def check_storage(url: str | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym tune`` (one error path: :mod:`ilc_gym.cli_common`)."""
+    """Entry point of ``ilc-gym tune`` (one error path: :mod:`ilc_gym.common.cli`)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     return guarded("ilc-gym tune", _main, argv)
 
@@ -211,7 +211,7 @@ def _main(argv: list[str]) -> int:
               "seed": args.seed, "action_mode": args.action_mode, "env_kwargs": env_kwargs,
               "storage": args.storage}  # fmt: skip
     resumed = prepare_out(out, config, overwrite=args.overwrite)
-    from agents.evaluate import evaluate
+    from agents.tuners.evaluate import evaluate
 
     path = out / f"{_result_name(args.method, args.action_mode)}__seed{args.seed}.json"
     if resumed and path.is_file():  # finished before: report it, compute nothing

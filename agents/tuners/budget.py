@@ -1,7 +1,7 @@
 """The tuners' one way to the task: constant-gain episodes on the batched vector env.
 
 Every tuner that proposes gains (the paper's heuristic, grid search, Optuna) and the
-referee (:func:`agents.evaluate.evaluate`) run them through :func:`play`: B episodes
+referee (:func:`agents.tuners.evaluate.evaluate`) run them through :func:`play`: B episodes
 on ``gym.make_vec(env_id, num_envs=B, **env_kwargs)`` (one parallel kernel call per
 step; for B = 1 Gymnasium's sync vector env over the single env, the same numbers
 without the thread pool), each reset with its own seed and stepped for the
@@ -39,9 +39,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import BudgetExceeded, EnvConfig, TuningResult
-from ilc_gym.gains import GainSpace, validate_gains
-from ilc_gym.reward import is_monotone
+from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult
+from ilc_gym.common.gains import GainSpace, validate_gains
+from ilc_gym.envs.reward import is_monotone
 
 __all__ = [
     "BudgetExceeded", "BudgetedEnv", "Episodes", "episode_seed", "gain_actions", "make_vec",
@@ -114,7 +114,7 @@ class Episodes:
 
     ``returns`` (B,) sum of the env's rewards; ``e_max`` (B, horizon) ``info["e_max"]``
     per trial, from the trial an episode ended early on (``end``) the divergence bound,
-    as :class:`~ilc_gym.simulator.ILCResult` pads a diverged run; ``gains`` (B, horizon,
+    as :class:`~ilc_gym.sim.simulator.ILCResult` pads a diverged run; ``gains`` (B, horizon,
     4) ``info["gains"]`` (the gains the env applied, the last held after an early end);
     ``end`` (B,) the trial an episode terminated on, -1 if it ran the whole horizon;
     ``diverged`` (B,) ``info["diverged"]`` at that trial (False: ended on a limit);

@@ -1,12 +1,12 @@
 """One evaluation function that scores every tuning result the same way, on the env.
 
-:func:`evaluate` accepts a :class:`~agents.base.TuningResult`, plain gains (4,), a
+:func:`evaluate` accepts a :class:`~agents.tuners.protocol.TuningResult`, plain gains (4,), a
 gain schedule (n_trials, 4), or anything with SB3's
 ``predict(obs, deterministic=True)`` (a trained model), and returns the same
 metrics for all of them. Everything runs on the env (``env_id``, default
-``TT3000ILC-v0``) through the tuners' own path, :func:`agents.budget.play`: gains and
+``TT3000ILC-v0``) through the tuners' own path, :func:`agents.tuners.budget.play`: gains and
 schedules as absolute-mode actions in the env's gain space
-(:func:`agents.budget.replay`, the function :class:`agents.budget.BudgetedEnv`
+(:func:`agents.tuners.budget.replay`, the function :class:`agents.tuners.budget.BudgetedEnv`
 runs), a predictor closed loop in the env's configured action mode; one episode
 reset with ``seed=eval_seed``. So the referee's ``episode_return`` for gains g at
 seed s *is* the return a tuner reports for g in an episode with reset seed s: a
@@ -25,8 +25,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.base import EnvConfig, TuningResult
-from agents.budget import Episodes, make_vec, play, replay, summary, task_constants
+from agents.tuners.budget import Episodes, make_vec, play, replay, summary, task_constants
+from agents.tuners.protocol import EnvConfig, TuningResult
 
 __all__ = ["PolicyPredictor", "evaluate", "rollout_episodes", "rollout_policy"]
 
@@ -57,7 +57,7 @@ def rollout_policy(
 def rollout_episodes(
     policy: PolicyPredictor, cfg: EnvConfig, seed: int, options: dict[str, Any] | None = None
 ) -> Episodes:
-    """:func:`rollout_policy` as :class:`~agents.budget.Episodes` (one episode)."""
+    """:func:`rollout_policy` as :class:`~agents.tuners.budget.Episodes` (one episode)."""
     _, _, bound = task_constants(cfg)
     venv = make_vec(cfg, 1)
     try:

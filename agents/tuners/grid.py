@@ -14,8 +14,8 @@ k^4 * horizon trials. The levels are grown one gain at a time, round robin in th
 order Kv, Kp, Lv, Lp (most to least influential in Fig. 6-7), while the product of
 level counts times the horizon stays within the budget. Every grid point is one
 constant-gain episode of ``horizon`` trials on the batched vector env
-(:class:`agents.budget.BudgetedEnv`, ``chunk`` episodes per batch, episode k reset
-with :func:`agents.budget.episode_seed` (seed, k)); the best point by the env's
+(:class:`agents.tuners.budget.BudgetedEnv`, ``chunk`` episodes per batch, episode k reset
+with :func:`agents.tuners.budget.episode_seed` (seed, k)); the best point by the env's
 return wins, ties going to the earlier point. Deterministic for a given seed (and
 for any seed when the env has no random draws).
 """
@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import BudgetExceeded, TuningResult
-from agents.budget import BudgetedEnv
-from ilc_gym.gains import GainSpace
+from agents.tuners.budget import BudgetedEnv
+from agents.tuners.protocol import BudgetExceeded, TuningResult
+from ilc_gym.common.gains import GainSpace
 
 __all__ = [
     "GridConfig", "GridTuner", "grid_levels", "grid_points", "grid_range", "levels_for_budget",

@@ -1,7 +1,7 @@
 """The paper's manual tuning heuristic (section 4) as a scripted, deterministic procedure.
 
 Every candidate is one constant-gain episode of ``horizon`` trials on the env, from
-u_0 = 0 (:class:`agents.budget.BudgetedEnv`, so it costs ``horizon`` env trials and
+u_0 = 0 (:class:`agents.tuners.budget.BudgetedEnv`, so it costs ``horizon`` env trials and
 meets the env's noise and limits). The paper's procedure is "raise a gain until the
 stated criterion holds"; here each gain climbs a ladder and the criterion ends the
 climb:
@@ -64,8 +64,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import BudgetExceeded, TuningResult
-from agents.budget import BudgetedEnv
+from agents.tuners.budget import BudgetedEnv
+from agents.tuners.protocol import BudgetExceeded, TuningResult
 
 __all__ = ["HeuristicConfig", "HeuristicTuner", "ladder"]
 

@@ -1,11 +1,11 @@
 """Black-box tuning with Optuna: TPE, CMA-ES and GP samplers, seeded, with RDB storage.
 
 Search space: the env's normalized action a in [-1, 1]^4 (the same space an
-absolute-mode RL agent acts in), mapped to gains by :class:`ilc_gym.gains.GainSpace`,
+absolute-mode RL agent acts in), mapped to gains by :class:`ilc_gym.common.gains.GainSpace`,
 so 0 is reachable and the spacing is logarithmic; the env's own gain space (its
 ``g_max`` and ``decades``) is used. Objective (maximized): the env's return of one
-constant-gain episode of ``horizon`` trials (:class:`agents.budget.BudgetedEnv`;
-Optuna trial k is episode k, reset with :func:`agents.budget.episode_seed` (seed,
+constant-gain episode of ``horizon`` trials (:class:`agents.tuners.budget.BudgetedEnv`;
+Optuna trial k is episode k, reset with :func:`agents.tuners.budget.episode_seed` (seed,
 k)). Each Optuna trial costs ``horizon`` env trials, so a budget B allows
 B // horizon of them.
 
@@ -61,9 +61,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import BudgetExceeded, EnvConfig, TuningResult
-from agents.budget import BudgetedEnv
-from ilc_gym.gains import GAIN_NAMES
+from agents.tuners.budget import BudgetedEnv
+from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult
+from ilc_gym.common.gains import GAIN_NAMES
 
 __all__ = ["SAMPLERS", "OptunaTuner", "StudyBusy", "config_hash"]
 
@@ -325,7 +325,7 @@ def _deferred_sigint() -> Iterator[threading.Event]:
     """Within the block, a first SIGINT only sets the yielded event; a second one raises.
 
     Off the main thread (where Python cannot install handlers), or where SIGINT is
-    ignored (a pool worker of :mod:`agents.jobs`, whose parent handles Ctrl-C), the
+    ignored (a pool worker of :mod:`agents.study.executors`, whose parent handles Ctrl-C), the
     event never fires and SIGINT keeps its current behaviour.
     """
     pending = threading.Event()

@@ -6,7 +6,7 @@ nowhere else. ``--env-kwargs JSON`` is applied on top of the preset, key by key.
 - ``nominal``: the paper's set-up as simulated by default (tanh Coulomb friction).
 - ``sign``: the paper's discontinuous sign(q') friction (eq. 7 as printed).
 - ``mismatch10``: the controller model redrawn at every env reset, each parameter
-  scaled by 1 + 0.1 U(-1, 1) (:mod:`ilc_gym.mismatch`).
+  scaled by 1 + 0.1 U(-1, 1) (:mod:`ilc_gym.physics.mismatch`).
 - ``limits``: eq. (1)'s torque and joint limits. At the paper gains (1, 8, 2, 8) the
   peak requested torques over 40 trials are 1.217 N m (joint 1) and 0.470 N m
   (joint 2), and q stays in [-0.026, 0.511] x [-0.028, 1.076] rad around the desired
@@ -17,11 +17,11 @@ nowhere else. ``--env-kwargs JSON`` is applied on top of the preset, key by key.
 - ``noisy``: measurement noise of standard deviation 1e-4 rad on q and 1e-3 rad/s on
   q' (encoder-class resolution; ~25x and ~250x the learned error floor 4e-6 rad).
 - ``vertical``: the vertical 2-link arm with gravity (``Vertical2LinkILC-v0``).
-- ``digital``: the sampled-data task ``TT3000DigitalILC-v0`` (:mod:`ilc_gym.digital`),
+- ``digital``: the sampled-data task ``TT3000DigitalILC-v0`` (:mod:`ilc_gym.sim.digital`),
   the benchmark whose best gains are interior; its registered defaults apply.
 
 Every tuner and the referee see a preset through the env itself (see
-:mod:`agents.budget`): mismatch randomization, noise and termination on a limit
+:mod:`agents.tuners.budget`): mismatch randomization, noise and termination on a limit
 reach the heuristic's, the grid's and Optuna's search as they reach RL training.
 """
 
@@ -31,7 +31,7 @@ import copy
 import json
 from typing import Any
 
-from agents.base import ENV_ID, EnvConfig
+from agents.tuners.protocol import ENV_ID, EnvConfig
 
 __all__ = ["PRESETS", "check_env_kwargs", "resolve_env_kwargs"]
 

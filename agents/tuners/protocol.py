@@ -6,12 +6,12 @@ The budget is the total number of env trials (env steps) the tuner may spend: a
 constant-gain episode of ``horizon`` trials costs ``horizon``, an RL env step costs
 1, and an RL agent's evaluation episode is charged too. Every tuner sees the task
 through the env or its batched vector form, nothing else: non-RL tuners through
-:class:`agents.budget.BudgetedEnv`, which refuses (raises :class:`BudgetExceeded`)
+:class:`agents.tuners.budget.BudgetedEnv`, which refuses (raises :class:`BudgetExceeded`)
 a batch that would overspend, RL through :mod:`agents.sb3_vec`.
 
-Scoring a result afterwards (:func:`agents.evaluate.evaluate`) is not charged: it
+Scoring a result afterwards (:func:`agents.tuners.evaluate.evaluate`) is not charged: it
 is the referee, the same for every method, and runs the same env path
-(:func:`agents.budget.play`).
+(:func:`agents.tuners.budget.play`).
 
 Env kwargs (:class:`EnvConfig`) are passed to the env unchanged, with two reserved
 readings: ``env_id`` (default ``TT3000ILC-v0``) names the registered env, whose
@@ -80,7 +80,7 @@ class EnvConfig:
         """[rad] the env's monotone tolerance: that of its tolerant ``info["monotone"]``
         (``monotone_tol`` kwarg, default 2 ``e_floor``), used by every ``monotone_tol``
         verdict of the tuners and the referee."""
-        from agents.budget import task_constants
+        from agents.tuners.budget import task_constants
 
         return task_constants(self)[1]
 

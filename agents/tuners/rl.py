@@ -7,12 +7,12 @@ batched vector env of ``env_id`` through :func:`agents.sb3_vec.make_sb3_vec_env`
 The budget is env steps = ILC trials, and it counts every episode the agent runs,
 training and its own evaluation: the result's gains are the schedule the trained
 policy applies in one deterministic episode of ``horizon`` trials on the env
-(``reset(seed=eval_seed)``, :func:`agents.evaluate.rollout_policy`), so training
+(``reset(seed=eval_seed)``, :func:`agents.tuners.evaluate.rollout_policy`), so training
 gets ``budget - horizon`` steps: ``total_timesteps`` is capped there and a callback
 stops collection before a vector step would overspend it (PPO's ``n_steps`` and the
 off-policy ``learning_starts`` are shrunk so that small budgets still learn).
 ``trials_spent`` = training steps + ``horizon``. Scoring the result afterwards with
-the referee (:func:`agents.evaluate.evaluate`) is not charged, as for every method.
+the referee (:func:`agents.tuners.evaluate.evaluate`) is not charged, as for every method.
 
 Logs: SB3's CSV logger (plus TensorBoard if installed and asked for) under
 ``out_dir/logs``; the model is saved as ``out_dir/model.zip`` and loads with
@@ -41,9 +41,9 @@ from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecMonitor
 
-from agents.base import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
-from agents.evaluate import rollout_policy
 from agents.sb3_vec import make_sb3_vec_env
+from agents.tuners.evaluate import rollout_policy
+from agents.tuners.protocol import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
 
 __all__ = [
     "ACTION_MODES",
@@ -312,7 +312,7 @@ class RLTuner:
             "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
         }
         if self.tuned:  # only then: the default methods' results stay byte for byte
-            from agents.jobs import tuned_hyperparams_sha256
+            from agents.study.executors import tuned_hyperparams_sha256
 
             extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
             extra["hyperparams_sha256"] = tuned_hyperparams_sha256(self.algo)

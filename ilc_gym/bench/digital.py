@@ -23,10 +23,10 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from ilc_gym.bench import _interleaved_medians
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.learning_run import LearningRun
-from ilc_gym.simulator import DEFAULT_N_SAMPLES, ILCSimulator
+from ilc_gym.bench.simulator import _interleaved_medians
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.learning_run import LearningRun
+from ilc_gym.sim.simulator import DEFAULT_N_SAMPLES, ILCSimulator
 
 __all__ = ["RIDGE_GAINS", "bench_digital"]
 
@@ -115,7 +115,7 @@ def bench_digital(
         out["digital_us_per_sample"] / out["continuous_us_per_step"]
     )
     if reference_trials > 0:
-        from ilc_gym.digital_reference import reference_run_digital
+        from ilc_gym.sim.digital_reference import reference_run_digital
 
         t0 = time.perf_counter()
         reference_run_digital(sim, RIDGE_GAINS, reference_trials)

@@ -20,12 +20,12 @@ from collections.abc import Callable, Sequence
 import gymnasium as gym
 import numpy as np
 
-from ilc_gym import kernel
-from ilc_gym.bench import _interleaved_medians
-from ilc_gym.env import TT3000ILCEnv, gains_to_action
-from ilc_gym.gains import PAPER_GAINS
-from ilc_gym.simulator import DEFAULT_N_SAMPLES, ILCSimulator
-from ilc_gym.vector_env import TT3000ILCVectorEnv
+from ilc_gym.bench.simulator import _interleaved_medians
+from ilc_gym.common.gains import PAPER_GAINS
+from ilc_gym.envs.ilc_env import TT3000ILCEnv, gains_to_action
+from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
+from ilc_gym.sim import kernel
+from ilc_gym.sim.simulator import DEFAULT_N_SAMPLES, ILCSimulator
 
 __all__ = ["bench_env"]
 

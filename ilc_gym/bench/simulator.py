@@ -14,7 +14,7 @@ before timing starts. Rates are trials/s of wall time:
 - ``ILCSimulator.run_batch``: ``batch`` runs on all cores;
 - the scipy ``solve_ivp`` reference, timed apart (seconds per trial).
 
-``--digital`` adds the sampled-data task (:func:`ilc_gym.bench_digital.bench_digital`):
+``--digital`` adds the sampled-data task (:func:`ilc_gym.bench.digital.bench_digital`):
 its kernel for one run and batched, its env and vector env, the continuous kernel on
 the same sample grid (cost per sample against cost per grid step), and
 ``--reference-trials`` trials of its own scipy reference (about 4 s each).
@@ -35,9 +35,9 @@ from types import ModuleType
 
 import numpy as np
 
-from ilc_gym.cli_common import Parser, UsageError, writable_file
-from ilc_gym.gains import PAPER_GAINS
-from ilc_gym.simulator import DEFAULT_FRICTION_EPS, DEFAULT_N_SAMPLES, ILCSimulator, run_ilc
+from ilc_gym.common.cli import Parser, UsageError, writable_file
+from ilc_gym.common.gains import PAPER_GAINS
+from ilc_gym.sim.simulator import DEFAULT_FRICTION_EPS, DEFAULT_N_SAMPLES, ILCSimulator, run_ilc
 
 __all__ = [
     "DEFAULT_PROBE",
@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 #: The speed probe of issue 9, in the shared folder next to the repository.
-DEFAULT_PROBE = str(Path(__file__).resolve().parents[2] / "shared" / "bench" / "probe_rk4.py")
+DEFAULT_PROBE = str(Path(__file__).resolve().parents[3] / "shared" / "bench" / "probe_rk4.py")
 
 
 @dataclass
@@ -137,7 +137,7 @@ def load_probe(path: str) -> ModuleType | None:
 
 def bench_simulator(cfg: BenchConfig) -> dict[str, float]:
     """Trials/s of the probe, ``run_ilc``, one run and a batch, the reference, and ratios."""
-    from ilc_gym.reference import reference_trial
+    from ilc_gym.sim.reference import reference_trial
 
     sim = ILCSimulator(n_samples=cfg.n_samples, friction=cfg.friction)
     gains = np.array(PAPER_GAINS)
@@ -227,13 +227,13 @@ def main(argv: list[str] | None = None) -> int:
     out["simulator"] = bench_simulator(cfg)
     if not ns.no_env:
         try:
-            from ilc_gym.env_bench import bench_env
+            from ilc_gym.bench.env import bench_env
         except ImportError:  # pragma: no cover - env layer not installed
             pass
         else:
             out["env"] = bench_env(n_samples=cfg.n_samples, repeats=cfg.repeats)
     if ns.digital:
-        from ilc_gym.bench_digital import bench_digital
+        from ilc_gym.bench.digital import bench_digital
 
         out["digital"] = bench_digital(
             repeats=cfg.repeats, n_trials=cfg.n_trials, batch=cfg.batch,

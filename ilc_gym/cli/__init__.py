@@ -10,20 +10,32 @@ import argparse
 import importlib
 import sys
 
-from ilc_gym.cli_common import guarded
+from ilc_gym.common.cli import guarded
 
 #: subcommand -> (module with main(argv), one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "run": ("ilc_gym.run_cli", "one learning run at given gains; prints the e_l^max table"),
-    "bench": ("ilc_gym.bench", "measure kernel / reference / env throughput"),
-    "reproduce": ("ilc_gym.reproduce", "regenerate the paper's figures and comparison table"),
-    "tune": ("agents.cli", "run one tuning policy on TT3000ILC-v0"),
-    "compare": ("agents.compare", "compare every tuning policy on equal trial budgets"),
-    "sensitivity": ("agents.sensitivity", "return around given gains: each gain x 1/4 .. 4"),
-    "ladder": ("agents.ladder", "every tuner at several budgets; trials-to-target (resumable)"),
-    "headroom": ("agents.headroom", "robot family: per-draw oracles vs robust gains vs tuners"),
-    "rl-search": ("agents.rl_search", "Optuna search of PPO/SAC/TD3 hyperparameters (rl-zoo3 way)"),
-    "study": ("agents.study", "the tuner study in named resumable parts, and its results page"),
+    "run": ("ilc_gym.cli.run", "one learning run at given gains; prints the e_l^max table"),
+    "bench": ("ilc_gym.bench.simulator", "measure kernel / reference / env throughput"),
+    "reproduce": ("ilc_gym.reproduce.paper", "regenerate the paper's figures and comparison table"),
+    "tune": ("agents.study.tune", "run one tuning policy on TT3000ILC-v0"),
+    "compare": ("agents.study.compare", "compare every tuning policy on equal trial budgets"),
+    "sensitivity": ("agents.study.sensitivity", "return around given gains: each gain x 1/4 .. 4"),
+    "ladder": (
+        "agents.study.ladder",
+        "every tuner at several budgets; trials-to-target (resumable)",
+    ),
+    "headroom": (
+        "agents.study.headroom",
+        "robot family: per-draw oracles vs robust gains vs tuners",
+    ),
+    "rl-search": (
+        "agents.study.rl_search",
+        "Optuna search of PPO/SAC/TD3 hyperparameters (rl-zoo3 way)",
+    ),
+    "study": (
+        "agents.study.parts",
+        "the tuner study in named resumable parts, and its results page",
+    ),
 }
 
 
@@ -53,10 +65,6 @@ def main(argv: list[str] | None = None) -> int:
         module = importlib.import_module(module_name)
         return int(module.main(args) or 0)
 
-    # one error path (ilc_gym.cli_common): a user error is one line and exit 2;
+    # one error path (ilc_gym.common.cli): a user error is one line and exit 2;
     # --debug anywhere shows the traceback
     return guarded(f"ilc-gym {argv[0]}", body, argv[1:])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

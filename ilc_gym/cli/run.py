@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 
-from ilc_gym.cli_common import Parser, UsageError, writable_file
-from ilc_gym.gains import GAIN_NAMES, PAPER_GAINS
-from ilc_gym.model import FRICTION_MODELS
-from ilc_gym.simulator import (
+from ilc_gym.common.cli import Parser, UsageError, writable_file
+from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
+from ilc_gym.physics.model import FRICTION_MODELS
+from ilc_gym.sim.simulator import (
     DEFAULT_FRICTION,
     DEFAULT_FRICTION_EPS,
     DEFAULT_N_SAMPLES,

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ilc_gym.validate import check_range
+from ilc_gym.common.validate import check_range
 
 __all__ = ["GAIN_NAMES", "PAPER_GAINS", "GainSpace", "validate_gains", "validate_schedule"]
 
@@ -79,7 +79,7 @@ class GainSpace:
     decades: float = 3.0  # decades of log spacing above the low end
 
     def __post_init__(self) -> None:
-        # g_max in (0, 1e6], decades in [0.01, 12] (ilc_gym.validate.ENV_RANGES): the
+        # g_max in (0, 1e6], decades in [0.01, 12] (ilc_gym.common.validate.ENV_RANGES): the
         # map's 10**decades and every gain stay finite, and the map stays invertible
         object.__setattr__(self, "g_max", float(check_range(self.g_max, "g_max")))
         object.__setattr__(self, "decades", float(check_range(self.decades, "decades")))

@@ -1,10 +1,10 @@
 """Configuration and per-trial arithmetic shared by the single and the batched ILC env.
 
-:class:`EnvCore` is built from the env kwargs (see :class:`ilc_gym.env.TT3000ILCEnv`,
+:class:`EnvCore` is built from the env kwargs (see :class:`ilc_gym.envs.ilc_env.TT3000ILCEnv`,
 "Arguments") and holds the simulator, the reward weights, the gain space and the
 options beyond the paper (mismatch randomization, eq. (1) limits, noise and
-disturbances). Both :class:`ilc_gym.env.TT3000ILCEnv` and
-:class:`ilc_gym.vector_env.TT3000ILCVectorEnv` call the same methods, row by row
+disturbances). Both :class:`ilc_gym.envs.ilc_env.TT3000ILCEnv` and
+:class:`ilc_gym.envs.vector_env.TT3000ILCVectorEnv` call the same methods, row by row
 where randomness is drawn, so that a batch gives its serial envs' numbers bit for bit.
 
 Random draws, all from the sub-env's own seeded generator and in this order:
@@ -14,14 +14,14 @@ task) the encoder zero offsets; at every step, before the trial, the initial-sta
 offset, the load torque and then the measurement noise. An option that is off draws
 nothing.
 
-The robot family (``robot_family``, :mod:`ilc_gym.family`): each episode's robot and
+The robot family (``robot_family``, :mod:`ilc_gym.physics.family`): each episode's robot and
 task (plant, model Â, trajectory; on the digital task also feedback delay, encoder
-and position noise) is a :class:`~ilc_gym.robot_family.RobotTask`, a simulator built from one
-:class:`~ilc_gym.family.RobotDraw`. ``"heldout"`` fixes one held-out draw for the
+and position noise) is a :class:`~ilc_gym.envs.robot_family.RobotTask`, a simulator built from one
+:class:`~ilc_gym.physics.family.RobotDraw`. ``"heldout"`` fixes one held-out draw for the
 env's life (so the batched vector env still makes one parallel kernel call);
 ``"train"`` draws a new training robot at every reset, and since robots differ in
 trajectory and sample count, the runs are then stepped one kernel call per run
-(:class:`ilc_gym.learning_run.RunGroup`), the same numbers as the single env.
+(:class:`ilc_gym.sim.learning_run.RunGroup`), the same numbers as the single env.
 """
 
 from __future__ import annotations
@@ -31,21 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.gains import GainSpace, validate_gains
-from ilc_gym.learning_run import LearningRun, RunGroup
-from ilc_gym.mismatch import draw_model, heldout_models
-from ilc_gym.reward import RewardConfig, monotone_step, trial_reward
-from ilc_gym.robot_family import ROBOT_FAMILY_SPLITS, RobotFamily, RobotTask, check_family
-from ilc_gym.simulator import (
-    DEFAULT_DIVERGENCE_BOUND,
-    DEFAULT_FRICTION,
-    DEFAULT_FRICTION_EPS,
-    DEFAULT_N_SAMPLES,
-    ILCSimulator,
-)
-from ilc_gym.trajectory import TRAJECTORIES, DesiredTrajectory, get_trajectory
-from ilc_gym.validate import (
+from ilc_gym.common.gains import GainSpace, validate_gains
+from ilc_gym.common.validate import (
     LOAD_STD_MAX,
     NOISE_STD_MAX,
     check_bool,
@@ -55,6 +42,19 @@ from ilc_gym.validate import (
     check_real,
     finite_array,
     is_number,
+)
+from ilc_gym.envs.reward import RewardConfig, monotone_step, trial_reward
+from ilc_gym.envs.robot_family import ROBOT_FAMILY_SPLITS, RobotFamily, RobotTask, check_family
+from ilc_gym.physics.mismatch import draw_model, heldout_models
+from ilc_gym.physics.trajectory import TRAJECTORIES, DesiredTrajectory, get_trajectory
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.learning_run import LearningRun, RunGroup
+from ilc_gym.sim.simulator import (
+    DEFAULT_DIVERGENCE_BOUND,
+    DEFAULT_FRICTION,
+    DEFAULT_FRICTION_EPS,
+    DEFAULT_N_SAMPLES,
+    ILCSimulator,
 )
 
 __all__ = [
@@ -78,7 +78,7 @@ NO_NOISE = np.zeros((0, 4))  # the kernel's "no measurement noise"
 #: ``controller``: the paper's continuous loop (eq. 10) or the sampled-data one.
 CONTROLLERS = ("continuous", "digital")
 #: The sampled-data settings (``controller="digital"`` only), with their defaults; see
-#: :class:`ilc_gym.digital.DigitalSimulator` for units and physical reasons.
+#: :class:`ilc_gym.sim.digital.DigitalSimulator` for units and physical reasons.
 DIGITAL_DEFAULTS = {
     "sample_rate": 1000.0,
     "feedback_delay": 1,
@@ -136,7 +136,7 @@ def _std_pair(value: object, name: str, high: float, scalar_ok: bool = False) ->
 
 
 def _resolve_trajectory(spec: object) -> DesiredTrajectory:
-    """A name from :data:`ilc_gym.trajectory.TRAJECTORIES` or sampled positions (m, 2)."""
+    """A name from :data:`ilc_gym.physics.trajectory.TRAJECTORIES` or sampled positions (m, 2)."""
     if not isinstance(spec, (str, list, tuple, np.ndarray)):
         raise ValueError(
             f"trajectory must be a name in {sorted(TRAJECTORIES)} or positions (m, 2) [rad], "
@@ -273,7 +273,7 @@ class EnvCore:
 
     # -- the robot family --------------------------------------------------------------------
     def _init_family(self, split: object, index: object, given: dict[str, Any]) -> None:
-        """``robot_family`` / ``heldout_index`` (:mod:`ilc_gym.robot_family`): validated;
+        """``robot_family`` / ``heldout_index`` (:mod:`ilc_gym.envs.robot_family`): validated;
         a held-out env's simulator becomes its fixed robot's."""
         split, index = check_family(split, index, given, self.digital)
         self.robot_family, self.heldout_index = split, index
@@ -345,7 +345,7 @@ class EnvCore:
     ) -> tuple[np.ndarray, np.ndarray, int]:
         """The controller model of a new episode: (kernel vector (12,), scale (9,), index).
 
-        ``"train"``: drawn around the base model with :func:`ilc_gym.mismatch.draw_model`
+        ``"train"``: drawn around the base model with :func:`ilc_gym.physics.mismatch.draw_model`
         (index -1). ``"heldout"``: member ``options["mismatch_index"]`` of the fixed
         held-out set, else one drawn uniformly by ``rng``.
         """
@@ -459,7 +459,7 @@ class EnvCore:
         self, e: float, e_prev: float | None, diverged: bool, trial: int, failed: bool = False
     ) -> tuple[float, bool, bool]:
         """(reward, tolerant monotone step, strict monotone step) of trial ``trial``
-        with e_l^max = ``e`` (:func:`ilc_gym.reward.monotone_step`; a divergence is
+        with e_l^max = ``e`` (:func:`ilc_gym.envs.reward.monotone_step`; a divergence is
         never monotone).
 
         ``failed`` (a terminating limit violation) earns the divergence penalty, as a

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ilc_gym.env import TT3000ILCEnv
+from ilc_gym.envs.ilc_env import TT3000ILCEnv
 
 __all__ = ["DIGITAL_ENV_DEFAULTS", "TT3000DigitalILCEnv"]
 
@@ -25,7 +25,7 @@ class TT3000DigitalILCEnv(TT3000ILCEnv):
     The tuning task of ``TT3000ILC-v0`` (the paper's PD-P NILC of the TT3000 SCARA
     robot: eq. (3) feedback, eq. (2) learning update with L = A_hat, trajectory of
     eq. (9), Table 1 plant and model) run by a **digital controller**, as on a real
-    robot (:mod:`ilc_gym.digital`, kernel :mod:`ilc_gym.digital_kernel`):
+    robot (:mod:`ilc_gym.sim.digital`, kernel :mod:`ilc_gym.sim.digital_kernel`):
 
     - 1 kHz control with zero-order hold and a one-sample feedback delay;
     - an 18-bit encoder (2.4e-5 rad per count) with a zero offset drawn per episode
@@ -47,7 +47,7 @@ class TT3000DigitalILCEnv(TT3000ILCEnv):
     ## Action Space
 
     ``Box(-1, 1, (4,), float32)``, the gains (Kp, Kv, Lp, Lv) through
-    :class:`ilc_gym.gains.GainSpace` with ``g_max = 1e5`` and 6 decades:
+    :class:`ilc_gym.common.gains.GainSpace` with ``g_max = 1e5`` and 6 decades:
     ``gain = 1e5 (10^(6 x) - 1) / (10^6 - 1)``, ``x = (a + 1) / 2``. a = -1 is exactly
     0, the paper's gains 1, 2, 8 sit at a = -0.65, -0.56, -0.36, and the best gains
     (Kp ~ 3e3 at a = 0.49, Kv ~ 80 at a = -0.03): the range holds both, with 30x
@@ -94,7 +94,7 @@ class TT3000DigitalILCEnv(TT3000ILCEnv):
     ## Arguments
 
     Every argument of ``TT3000ILC-v0`` except ``n_samples`` and ``operator``, plus the
-    sampled-data settings of :class:`ilc_gym.digital.DigitalSimulator` (each with its
+    sampled-data settings of :class:`ilc_gym.sim.digital.DigitalSimulator` (each with its
     physical reason there, each can be switched off): ``sample_rate`` (1000 Hz),
     ``feedback_delay`` (1 sample), ``substeps`` (1 RK4 step per sample),
     ``encoder_counts`` (2**18; 0 = ideal), ``velocity`` ("difference" | "ideal"),
@@ -103,7 +103,7 @@ class TT3000DigitalILCEnv(TT3000ILCEnv):
     ``[std_q, 0]`` (position noise before quantization). ``robot_family`` ("train" |
     "heldout" with ``heldout_index``) draws the robot per episode as on ``TT3000ILC-v0``,
     here with its feedback delay, encoder resolution and position noise too
-    (:mod:`ilc_gym.family`). ``info`` also holds the
+    (:mod:`ilc_gym.physics.family`). ``info`` also holds the
     torque counts of eq. (1) (``u_peak``, ``n_torque_violations``, ...).
 
     ```python

@@ -1,12 +1,12 @@
 """``TT3000ILC-v0`` and ``Vertical2LinkILC-v0``: tuning a PD-P NILC as a Gymnasium environment.
 
 Each ``step`` is one full ILC trial (paper eq. 10 closed loop, then the eq. (2)
-learning update). The physics lives in :mod:`ilc_gym.simulator` (this module makes
+learning update). The physics lives in :mod:`ilc_gym.sim.simulator` (this module makes
 the kernel call of ``ILCSimulator.trial`` on the simulator's arrays, with buffers
 allocated once per env instead of per trial); this module only maps actions to
-gains (:class:`ilc_gym.gains.GainSpace`), scores trials
-(:func:`ilc_gym.reward.trial_reward`) and builds observations. The pieces shared
-with the batched form (:mod:`ilc_gym.vector_env`) live in :mod:`ilc_gym.env_core`,
+gains (:class:`ilc_gym.common.gains.GainSpace`), scores trials
+(:func:`ilc_gym.envs.reward.trial_reward`) and builds observations. The pieces shared
+with the batched form (:mod:`ilc_gym.envs.vector_env`) live in :mod:`ilc_gym.envs.core`,
 so both give the same numbers bit for bit.
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from ilc_gym.env_core import (
+from ilc_gym.envs.core import (
     ACTION_MODES,
     DEFAULT_BUDGET,
     OBS_DIM,
@@ -56,12 +56,12 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     instead). The goal is a small and monotonically decreasing tracking error
     e_l^max = max_t ||q_d(t) - q_l(t)||_2.
     ``gym.make_vec("TT3000ILC-v0", num_envs=N)`` gives the batched form
-    (:class:`ilc_gym.vector_env.TT3000ILCVectorEnv`, same numbers, one kernel call).
+    (:class:`ilc_gym.envs.vector_env.TT3000ILCVectorEnv`, same numbers, one kernel call).
 
     A second manipulator is registered through the same class:
     ``Vertical2LinkILC-v0`` is a vertical 2-link arm with gravity
     (``plant="vertical2link_standard"``, ``model="vertical2link_estimated"``,
-    :mod:`ilc_gym.params`): uniform rods of m = 1 kg, l = 1 m, I = m l^2 / 12,
+    :mod:`ilc_gym.physics.params`): uniform rods of m = 1 kg, l = 1 m, I = m l^2 / 12,
     g0 = 9.81 m/s^2, the two-link planar elbow arm of Spong, Hutchinson &
     Vidyasagar, "Robot Modeling and Control" (2006), sec. 7.4, with viscous
     (0.2 N m s/rad) and Coulomb (0.1 N m) friction added; its controller model
@@ -74,7 +74,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Action Space
 
     ``Box(-1, 1, (4,), float32)``. Each coordinate maps to one gain through the one
-    documented mapping :class:`ilc_gym.gains.GainSpace` (defaults ``g_max = 20``,
+    documented mapping :class:`ilc_gym.common.gains.GainSpace` (defaults ``g_max = 20``,
     3 decades): ``gain = g_max (10^(3 x) - 1) / (10^3 - 1)`` with ``x = (a + 1) / 2``,
     so a = -1 is exactly 0, a = 1 is 20, and the paper's values 0.3, 1, 2, 8 sit at
     a = -0.20, 0.14, 0.34, 0.74. Use :func:`gains_to_action` for the action of given gains.
@@ -112,7 +112,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    From :func:`ilc_gym.reward.trial_reward`, for trial l with e_l = e_l^max:
+    From :func:`ilc_gym.envs.reward.trial_reward`, for trial l with e_l = e_l^max:
 
         r_l = -log10(1 + e_l / e_floor)
               - w_mono * min(rise_cap, max(0, e_l - e_{l-1}) / (e_{l-1} + e_floor))
@@ -172,7 +172,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
       ``initial_gains`` (None | [Kp, Kv, Lp, Lv] | "random").
     - ``budget``: trials per episode (40, at most 1e6); it is the episode length.
     - Every numeric setting is checked against its documented range
-      (:data:`ilc_gym.validate.ENV_RANGES`: e.g. ``e_floor`` in [1e-12, 1] rad,
+      (:data:`ilc_gym.common.validate.ENV_RANGES`: e.g. ``e_floor`` in [1e-12, 1] rad,
       ``divergence_bound`` in (0, 1e4] rad, ``w_mono`` in [0, 1e3], ``rise_cap`` in
       (0, 1e3], ``g_max`` in (0, 1e6], ``decades`` in [0.01, 12]), so no accepted
       setting gives a non-finite reward, observation or info value; booleans are not
@@ -183,7 +183,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
       dicts, ``n_samples`` (1001), ``operator`` ("previous" | "current"),
       ``divergence_bound`` (1e3 rad), ``coulomb_argument`` ("velocity" |
       "position"), see :class:`ilc_gym.ILCSimulator`.
-    - ``trajectory``: a name from :data:`ilc_gym.trajectory.TRAJECTORIES`
+    - ``trajectory``: a name from :data:`ilc_gym.physics.trajectory.TRAJECTORIES`
       ("paper_eq9", default, eq. 9; "point_to_point", a rest-to-rest quintic move
       to (0.5, 1) rad) or a list of sampled joint positions (m >= 4, 2) [rad] on a
       uniform grid over [0, 2 pi] s (clamped cubic spline; q_l(0) = first sample).
@@ -192,12 +192,12 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
       ``info["monotone"]`` and observation feature 9; gain space: ``g_max`` (20), ``decades`` (3).
     - ``mismatch_spread`` (0.0, in [0, 1)): at every reset the controller model is
       drawn around ``model`` with each parameter scaled by 1 + spread U(-1, 1)
-      (:func:`ilc_gym.mismatch.draw_model`). ``mismatch_split`` ("train" | "heldout"):
+      (:func:`ilc_gym.physics.mismatch.draw_model`). ``mismatch_split`` ("train" | "heldout"):
       "heldout" takes instead one of the fixed set
-      :func:`ilc_gym.mismatch.heldout_models` of ``mismatch_heldout_n`` (20) draws
+      :func:`ilc_gym.physics.mismatch.heldout_models` of ``mismatch_heldout_n`` (20) draws
       (own seed, never drawn in training), chosen uniformly by ``np_random`` or by
       ``reset(options={"mismatch_index": k})``.
-    - ``robot_family`` (None | "train" | "heldout"; :mod:`ilc_gym.family`): a robot
+    - ``robot_family`` (None | "train" | "heldout"; :mod:`ilc_gym.physics.family`): a robot
       and task of the TT3000 family per episode: payload, friction scales, model
       mismatch of Â, trajectory amplitude and speed (eq. 9 scaled), and on the digital
       task also feedback delay, encoder resolution and position noise (ignored here).
@@ -227,7 +227,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     (l), ``monotone``, ``monotone_strict`` and ``diverged``. ``monotone`` is True while
     no trial-to-trial rise of e_l^max so far exceeded ``monotone_tol`` (default
     2 ``e_floor``: rises at the integration floor, ~1e-6 rad at the paper's gains, are
-    wiggle, not a transient; :func:`ilc_gym.reward.is_monotone`), the verdict the report
+    wiggle, not a transient; :func:`ilc_gym.envs.reward.is_monotone`), the verdict the report
     and the referee use; ``monotone_strict`` allows no rise at all. A divergence sets
     both False. Only with the option on
     (and then on every step; the mismatch keys also in the reset info):
@@ -236,7 +236,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     |-----|--------|-------|
     | ``model_scale`` | mismatch | (9,) factors model/base of alpha .. g2 (1 where 0) |
     | ``mismatch_index`` | heldout | member of the held-out set |
-    | ``robot`` | robot_family | the episode's :class:`ilc_gym.family.RobotDraw` |
+    | ``robot`` | robot_family | the episode's :class:`ilc_gym.physics.family.RobotDraw` |
     | ``heldout_index`` | robot_family="heldout" | the held-out draw's index |
     | ``limit_violation`` | limits | "joint", "torque" or None, this trial |
     | ``n_torque_violations``, ``n_joint_violations`` | limits | grid samples this trial |
@@ -248,7 +248,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     ```python
     import gymnasium as gym
     import ilc_gym
-    from ilc_gym.env import gains_to_action
+    from ilc_gym.envs.ilc_env import gains_to_action
 
     env = gym.make("TT3000ILC-v0")
     obs, info = env.reset(seed=0)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ilc_gym.validate import check_range, check_real
+from ilc_gym.common.validate import check_range, check_real
 
 __all__ = [
     "MONOTONE_TOL_FACTOR",
@@ -88,7 +88,7 @@ class RewardConfig:
     monotone_tol: float | None = None  # [rad] tolerance of the monotone flag (None: 2 e_floor)
 
     def __post_init__(self) -> None:
-        # ranges (ilc_gym.validate.ENV_RANGES): e_floor in [1e-12, 1] rad, w_mono in
+        # ranges (ilc_gym.common.validate.ENV_RANGES): e_floor in [1e-12, 1] rad, w_mono in
         # [0, 1e3], rise_cap in (0, 1e3], divergence_bound in (0, 1e4] rad, so r_min is
         # finite (>= -2e3 - 16) and so is r_min * (1 + remaining) for any budget
         for name in ("e_floor", "w_mono", "rise_cap", "divergence_bound"):

@@ -1,13 +1,13 @@
-"""The ``robot_family`` env option: a robot of :mod:`ilc_gym.family` per episode.
+"""The ``robot_family`` env option: a robot of :mod:`ilc_gym.physics.family` per episode.
 
-:class:`RobotFamily` turns a :class:`~ilc_gym.family.RobotDraw` into what the env runs,
+:class:`RobotFamily` turns a :class:`~ilc_gym.physics.family.RobotDraw` into what the env runs,
 a :class:`RobotTask`: a simulator with the draw's plant (payload and friction, eq. 8),
 controller model Â (mismatch), trajectory (eq. 9 scaled in amplitude and speed) and, on
 the sampled-data task, its feedback delay, encoder resolution and position noise; every
 other setting is the env's. ``"train"`` draws a training robot from the env's seeded
-generator at every reset (never a held-out one, :func:`ilc_gym.family.train_draw`);
+generator at every reset (never a held-out one, :func:`ilc_gym.physics.family.train_draw`);
 ``"heldout"`` is the fixed held-out draw ``heldout_index`` for the env's life. No
-Gymnasium here: :class:`ilc_gym.env_core.EnvCore` holds one of these.
+Gymnasium here: :class:`ilc_gym.envs.core.EnvCore` holds one of these.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from ilc_gym import family
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.simulator import ILCSimulator
-from ilc_gym.validate import check_choice, is_number
+from ilc_gym.common.validate import check_choice, is_number
+from ilc_gym.physics import family
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.simulator import ILCSimulator
 
 __all__ = ["ROBOT_FAMILY_SPLITS", "RobotFamily", "RobotTask", "check_family"]
 
@@ -147,7 +147,7 @@ class RobotFamily:
         return self.task(family.train_draw(rng))
 
     def info(self, robot: RobotTask | None) -> dict[str, Any]:
-        """``info["robot"]`` (the frozen :class:`~ilc_gym.family.RobotDraw`; ``.to_dict()``
+        """``info["robot"]`` (the frozen :class:`~ilc_gym.physics.family.RobotDraw`; ``.to_dict()``
         for JSON) and, held-out, ``info["heldout_index"]``."""
         if robot is None:
             return {}

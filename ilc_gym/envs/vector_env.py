@@ -2,10 +2,10 @@
 
 ``gym.make_vec("TT3000ILC-v0", num_envs=N)`` builds :class:`TT3000ILCVectorEnv`
 through the registered ``vector_entry_point``. Each ``step`` runs the N sub-envs'
-trials in a single :func:`ilc_gym.kernel.trial_batch` call (numba ``prange`` over
+trials in a single :func:`ilc_gym.sim.kernel.trial_batch` call (numba ``prange`` over
 the runs) and returns the same numbers, bit for bit, as N serial
-:class:`ilc_gym.env.TT3000ILCEnv` (the per-env arithmetic is shared through
-:class:`ilc_gym.env_core.EnvCore`, whose random draws are made per sub-env from
+:class:`ilc_gym.envs.ilc_env.TT3000ILCEnv` (the per-env arithmetic is shared through
+:class:`ilc_gym.envs.core.EnvCore`, whose random draws are made per sub-env from
 its own generator, in the single env's order), and the same obs, rewards, flags and
 infos as ``gym.make_vec(..., vectorization_mode="sync",
 vector_kwargs={"autoreset_mode": mode})`` in each of Gymnasium's three autoreset modes
@@ -49,9 +49,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ilc_gym.env import render_frame
-from ilc_gym.env_core import OBS_DIM, OBS_HIGH, OBS_LOW, EnvCore
-from ilc_gym.validate import check_int
+from ilc_gym.common.validate import check_int
+from ilc_gym.envs.core import OBS_DIM, OBS_HIGH, OBS_LOW, EnvCore
+from ilc_gym.envs.ilc_env import render_frame
 
 __all__ = ["TT3000ILCVectorEnv", "autoreset_mode_of"]
 
@@ -88,7 +88,7 @@ class TT3000ILCVectorEnv(VectorEnv):
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default, Gymnasium's convention),
             ``SAME_STEP`` or ``DISABLED``, or its string (``"NextStep"``, ``"next_step"``,
             ...); see the module docstring. Reported in ``self.metadata["autoreset_mode"]``.
-        **env_kwargs: the keyword arguments of :class:`ilc_gym.env.TT3000ILCEnv`.
+        **env_kwargs: the keyword arguments of :class:`ilc_gym.envs.ilc_env.TT3000ILCEnv`.
 
     Spaces, reward, observation and the per-env info keys are those of the single
     env. Gymnasium refuses ``wrappers=`` and ``vector_kwargs=`` for a custom vector env,
@@ -412,7 +412,7 @@ class TT3000ILCVectorEnv(VectorEnv):
         return values
 
     def _robot_values(self) -> dict[str, np.ndarray]:
-        """``robot`` (object (N,): each sub-env's :class:`~ilc_gym.family.RobotDraw`) and,
+        """``robot`` (object (N,): each sub-env's :class:`~ilc_gym.physics.family.RobotDraw`) and,
         held-out, ``heldout_index`` (N,), as ``SyncVectorEnv`` stacks the single env's info."""
         if self.core.robot_family is None:
             return {}

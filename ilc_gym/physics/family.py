@@ -2,9 +2,9 @@
 
 Pure physics and data (no Gymnasium): a :class:`RobotDraw` is one robot and task of
 the family, drawn per episode; :func:`plant_params`, :func:`model_params` and
-:func:`trajectory` turn it into the plant's :class:`~ilc_gym.params.ArmParams`, the
+:func:`trajectory` turn it into the plant's :class:`~ilc_gym.physics.params.ArmParams`, the
 controller's model Â and the desired trajectory. The envs (``robot_family="train"``
-or ``"heldout"`` with ``heldout_index=i``, :mod:`ilc_gym.env_core`) call
+or ``"heldout"`` with ``heldout_index=i``, :mod:`ilc_gym.envs.core`) call
 :func:`train_draw` with their seeded RNG in ``reset`` for training, and
 :func:`heldout_draw` for held-out draw ``i``.
 
@@ -18,7 +18,7 @@ prototype of the tuner-study issue; engineering judgement, not datasheet values)
 - **friction**: the plant's Coulomb (fc1, fc2) and viscous (d1, d2) friction scaled by
   independent factors U(0.5, 1.5);
 - **model mismatch** of Â: each of the controller model's parameters (Table 1
-  "estimated") scaled by 1 + spread U(-1, 1), spread 0.1, as :mod:`ilc_gym.mismatch`;
+  "estimated") scaled by 1 + spread U(-1, 1), spread 0.1, as :mod:`ilc_gym.physics.mismatch`;
   the model does not know the payload (it is the identified robot without load);
 - **trajectory**: eq. (9) with amplitude scale a and speed scale s, both U(0.5, 1.5):
   q_d(t) = a q_9(s t) on [0, 2 pi / s], the same path as eq. (9) traversed s times as
@@ -59,8 +59,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from ilc_gym.params import TT3000_ESTIMATED, TT3000_STANDARD, ArmParams
-from ilc_gym.trajectory import DesiredTrajectory
+from ilc_gym.physics.params import TT3000_ESTIMATED, TT3000_STANDARD, ArmParams
+from ilc_gym.physics.trajectory import DesiredTrajectory
 
 __all__ = [
     "DEFAULT_FAMILY",
@@ -316,7 +316,7 @@ def trajectory(draw: RobotDraw) -> DesiredTrajectory:
 
 def digital_kwargs(draw: RobotDraw) -> dict[str, object]:
     """The sampled-data task's kwargs of ``draw`` (``TT3000DigitalILC-v0``, JSON-ready):
-    ``feedback_delay`` and ``encoder_counts`` of :class:`ilc_gym.digital.DigitalSimulator`
+    ``feedback_delay`` and ``encoder_counts`` of :class:`ilc_gym.sim.digital.DigitalSimulator`
     and the env's ``measurement_noise`` [std_q rad, 0] (noise_counts counts of
     2 pi / encoder_counts rad each; the digital task measures positions only)."""
     count = 2.0 * math.pi / draw.encoder_counts  # [rad] one encoder count

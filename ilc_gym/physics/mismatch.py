@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from ilc_gym.params import ArmParams
+from ilc_gym.physics.params import ArmParams
 
 __all__ = ["HELDOUT_SEED", "draw_model", "heldout_models"]
 

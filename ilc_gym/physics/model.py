@@ -1,6 +1,6 @@
 """Manipulator models: eqs. (1), (6)-(8) of the paper, in plain numpy.
 
-The compiled trial kernel (:mod:`ilc_gym.kernel`) evaluates the same terms for the
+The compiled trial kernel (:mod:`ilc_gym.sim.kernel`) evaluates the same terms for the
 planar 2-link family from the parameter vector returned by
 :meth:`ManipulatorModel.kernel_params`; the methods here are the readable reference
 used by the scipy solver, by the tests and by anyone adding a new arm.
@@ -13,8 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ilc_gym.params import ArmParams, get_params
-from ilc_gym.validate import check_range
+from ilc_gym.common.validate import check_range
+from ilc_gym.physics.params import ArmParams, get_params
 
 __all__ = [
     "COULOMB_ARGUMENTS",
@@ -46,7 +46,7 @@ class ManipulatorModel(Protocol):
     A second arm implements these five methods (each for one state, 1-D arrays of
     length ``n_dof``) and :meth:`kernel_params`, the flat float64 vector the
     compiled kernel reads. The kernel covers the planar 2-link family (eq. 8 plus
-    gravity); a model outside it can still run on :func:`ilc_gym.reference` paths.
+    gravity); a model outside it can still run on :func:`ilc_gym.sim.reference` paths.
     """
 
     n_dof: int

@@ -25,19 +25,19 @@ from pathlib import Path
 
 import numpy as np
 
-from ilc_gym.cli_common import Parser, writable_dir, writable_file
-from ilc_gym.model import convergence_condition
-from ilc_gym.params import TT3000_ESTIMATED, TT3000_STANDARD
-from ilc_gym.reproduce_plots import plot_all
-from ilc_gym.reproduce_report import (
+from ilc_gym.common.cli import Parser, writable_dir, writable_file
+from ilc_gym.envs.reward import RewardConfig, is_monotone
+from ilc_gym.physics.model import convergence_condition
+from ilc_gym.physics.params import TT3000_ESTIMATED, TT3000_STANDARD
+from ilc_gym.reproduce.plots import plot_all
+from ilc_gym.reproduce.report import (
     FRICTIONS,
     REPORT_TEMPLATE,
     generated_tables,
     render_report,
     render_table,
 )
-from ilc_gym.reward import RewardConfig, is_monotone
-from ilc_gym.simulator import ILCSimulator
+from ilc_gym.sim.simulator import ILCSimulator
 
 __all__ = [
     "FIGURES",
@@ -54,7 +54,7 @@ __all__ = [
 
 #: Absolute tolerance [rad] of the "tolerant" monotonicity verdict: a rise
 #: e_{l+1} - e_l <= MONO_ATOL is ignored. The env's ``info["monotone"]`` tolerance at
-#: its default ``e_floor`` (2 e_floor; :attr:`ilc_gym.reward.RewardConfig.monotone_atol`),
+#: its default ``e_floor`` (2 e_floor; :attr:`ilc_gym.envs.reward.RewardConfig.monotone_atol`),
 #: so the report and the env give one verdict.
 MONO_ATOL = RewardConfig().monotone_atol
 #: Floor [rad] of the "floor" verdict: rises that end below it are ignored (1e-4 rad is
@@ -177,7 +177,7 @@ _READING_GAINS = [(0, 0, 0, 0), (1, 8, 0, 0), (1, 8, 2, 8)] + FIGURES["7a"][1]
 
 
 # -- verdicts --------------------------------------------------------------------------
-monotone = is_monotone  # e_{l+1} <= e_l + atol for every l, ilc_gym.reward
+monotone = is_monotone  # e_{l+1} <= e_l + atol for every l, ilc_gym.envs.reward
 
 
 def monotone_above_floor(e: np.ndarray, floor: float = MONO_FLOOR) -> bool:

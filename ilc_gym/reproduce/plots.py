@@ -1,4 +1,5 @@
-"""The PNGs of :mod:`ilc_gym.reproduce`: Fig. 4 and, per variant, Figs. 5a-7b and the Kp sweep.
+"""The PNGs of :mod:`ilc_gym.reproduce.paper`: Fig. 4 and, per variant, Figs. 5a-7b and the
+Kp sweep.
 
 File names are ``fig4_condition.png`` and ``fig<figure>_<variant>.png`` (for example
 ``fig5b_sign-position.png``), ``kp_sweep_<variant>.png``.
@@ -27,10 +28,10 @@ def plot_all(
     """Write the PNGs; returns their paths.
 
     Args:
-        curves: the arrays :func:`ilc_gym.reproduce.compute` returns.
+        curves: the arrays :func:`ilc_gym.reproduce.paper.compute` returns.
         out: folder of the PNGs (created).
         variants: the variants to plot (each needs its ``(variant, "5a")`` curves).
-        figures: :data:`ilc_gym.reproduce.FIGURES`.
+        figures: :data:`ilc_gym.reproduce.paper.FIGURES`.
         kp_sweep: the Kp values of the sweep.
         trial_5a: the trial shown as Fig. 5a's "twentieth iteration".
         descriptions: variant -> the title line that names its friction reading.

@@ -1,7 +1,7 @@
-"""The paper-vs-ours comparison tables of :mod:`ilc_gym.reproduce`, and the report.
+"""The paper-vs-ours comparison tables of :mod:`ilc_gym.reproduce.paper`, and the report.
 
 Everything here renders from the JSON-able ``summary`` that
-:func:`ilc_gym.reproduce.compute` returns, so the committed report can be re-rendered
+:func:`ilc_gym.reproduce.paper.compute` returns, so the committed report can be re-rendered
 from the committed ``summary.json`` and compared (``ilc-gym reproduce --check``).
 The agreement rules are stated next to their thresholds.
 """

@@ -5,7 +5,7 @@
 L = A_hat) run at a controller rate with zero-order hold, a feedback delay, a
 quantizing encoder, a filtered velocity estimate, a zero-phase Q-filter on the
 learning update and torque saturation (eq. 1). The kernel is
-:mod:`ilc_gym.digital_kernel`; the module docstring there gives the equations.
+:mod:`ilc_gym.sim.digital_kernel`; the module docstring there gives the equations.
 
 Why these mechanisms: the paper's closed loop is continuous-time with exact state and
 exact acceleration, so nothing bounds the gains (with L = A_hat, Lp = Kp and Lv = Kv
@@ -44,9 +44,11 @@ import math
 
 import numpy as np
 
-from ilc_gym import digital_kernel, kernel
-from ilc_gym.gains import validate_gains, validate_schedule
-from ilc_gym.simulator import (
+from ilc_gym.common.gains import validate_gains, validate_schedule
+from ilc_gym.common.validate import check_int, check_real, finite_array
+from ilc_gym.physics.trajectory import get_trajectory
+from ilc_gym.sim import digital_kernel, kernel
+from ilc_gym.sim.simulator import (
     BatchResult,
     ILCResult,
     ILCSimulator,
@@ -54,8 +56,6 @@ from ilc_gym.simulator import (
     _check_ext,
     batch_schedules,
 )
-from ilc_gym.trajectory import get_trajectory
-from ilc_gym.validate import check_int, check_real, finite_array
 
 __all__ = ["DEFAULT_ENCODER_COUNTS", "DEFAULT_TORQUE_LIMITS", "VELOCITY_MODES", "DigitalSimulator"]
 
@@ -181,7 +181,7 @@ class DigitalSimulator(ILCSimulator):
         ``encoder_offset`` (2,) [rad] is the zero offset of the encoders (the env
         draws it per episode within one count). See :meth:`ILCSimulator.run`.
         """
-        from ilc_gym.learning_run import LearningRun
+        from ilc_gym.sim.learning_run import LearningRun
 
         n_trials = check_int(n_trials, "n_trials", 1)
         schedule = validate_schedule(gains, n_trials)
@@ -213,7 +213,7 @@ class DigitalSimulator(ILCSimulator):
         encoder_offsets: np.ndarray | None = None,
     ) -> BatchResult:
         """B independent sampled-data runs, each trial of all B in one parallel call."""
-        from ilc_gym.learning_run import LearningRun
+        from ilc_gym.sim.learning_run import LearningRun
 
         n_trials = check_int(n_trials, "n_trials", 1)
         schedules = batch_schedules(gains, n_trials)

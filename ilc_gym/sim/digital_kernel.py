@@ -1,6 +1,6 @@
 """Compiled (numba) trial kernel of the PD-P NILC run by a *sampled-data* controller.
 
-The continuous kernel (:mod:`ilc_gym.kernel`) evaluates the paper's closed loop,
+The continuous kernel (:mod:`ilc_gym.sim.kernel`) evaluates the paper's closed loop,
 eq. (10), with exact state, exact acceleration and feedback applied at every RK4
 stage. A real controller is digital; this kernel runs the same PD-P law (eq. (3)
 feedback, eq. (2) update with L = A_hat) the way a servo drive does:
@@ -45,9 +45,9 @@ positions at the sample instants, as in the continuous kernel.
 RK4 substeps, feedback delay [samples], encoder resolution delta [rad] (0: ideal),
 velocity code (0: filtered difference, 1: true velocity), velocity low-pass
 coefficient alpha_v in (0, 1] and Q-filter coefficient kq = tan(pi f_c Ts) (0: off).
-The plant/model vectors, ``ext`` and the stats layout are those of :mod:`ilc_gym.kernel`.
+The plant/model vectors, ``ext`` and the stats layout are those of :mod:`ilc_gym.sim.kernel`.
 
-Speed. As in :mod:`ilc_gym.kernel`, the sample loop and the RK4 substeps touch only
+Speed. As in :mod:`ilc_gym.sim.kernel`, the sample loop and the RK4 substeps touch only
 scalars: the plant and model vectors are unpacked into tuples, ``ext`` and the
 offsets into locals, and the trajectory, feedforward, noise and difference stencils
 are read element by element. (Every array view made inside a loop, such as
@@ -56,7 +56,7 @@ reference-count updates.) The arithmetic, and so every result bit, is that of th
 array version (tests/test_digital_kernel_paths.py). About 60 % of a trial is libm:
 five sincos per sample (four RK4 stages and the feedback, whose sin and cos are taken
 side by side so that they fuse) and the tanh of the Coulomb shapes, which
-:func:`ilc_gym.kernel._shape` skips where it is exactly +-1 (|v| >= 20 eps, about 70 %
+:func:`ilc_gym.sim.kernel._shape` skips where it is exactly +-1 (|v| >= 20 eps, about 70 %
 of the samples; the calls left are the slow ones, near rest). The learning update
 runs inside the sample loop (above), and the Q-filter's backward pass filters both
 joints in one loop (two independent recursions side by side). The recorded outputs
@@ -72,7 +72,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ilc_gym.kernel import (
+from ilc_gym.sim.kernel import (
     STATUS_DIVERGED,
     STATUS_OK,
     _diverged,
@@ -91,7 +91,7 @@ N_CTL = 7
 def _plant(pt, q1, q2, v1, v2, t1, t2):
     """Eq. (6) solved for ddq under the applied torque (t1, t2) (load included).
 
-    ``pt`` is the plant's parameter tuple (:func:`ilc_gym.kernel._scalars`).
+    ``pt`` is the plant's parameter tuple (:func:`ilc_gym.sim.kernel._scalars`).
     """
     c2 = math.cos(q2)
     s2 = math.sin(q2)
@@ -229,7 +229,7 @@ def trial(
     """One sampled-data ILC trial, then the eq. (2) update from measured data.
 
     Args:
-        pt, pe: plant and model parameter vectors (12,), see :mod:`ilc_gym.kernel`.
+        pt, pe: plant and model parameter vectors (12,), see :mod:`ilc_gym.sim.kernel`.
         traj: desired (q, dq, ddq) at the N sample instants, (N, 3, 2).
         ctl: controller settings (:data:`N_CTL`,), see the module docstring.
         x0: initial true state (q1, q2, dq1, dq2).
@@ -237,7 +237,7 @@ def trial(
         u: feedforward u_l at the samples (N, 2) [N m], held between samples.
         gains: (Kp, Kv, Lp, Lv).
         bound: divergence bound [rad] on ||e(t_k)||_2 of the true state.
-        ext: (8,) torque limits, joint limits and load torque, as in :mod:`ilc_gym.kernel`.
+        ext: (8,) torque limits, joint limits and load torque, as in :mod:`ilc_gym.sim.kernel`.
         noise: (N, 4) measurement noise in the continuous kernel's layout; columns 0
             and 1 (position noise [rad], added before quantization) are used, the
             velocity columns are not (velocity is estimated from y). Shape (0, 4): none.
@@ -249,7 +249,7 @@ def trial(
             (the update does not read them back; u_next and stats are the same bit for
             bit).
         u_next: (N, 2) output, u_{l+1} (undefined if the trial diverged).
-        stats: (N_STATS,) output, the layout of :func:`ilc_gym.kernel.trial`; the peak
+        stats: (N_STATS,) output, the layout of :func:`ilc_gym.sim.kernel.trial`; the peak
             torque and the violation counts refer to the requested torque u_l + u_c.
 
     Returns:
@@ -397,7 +397,7 @@ def trial_batch(
     ``gains`` (B, 4), ``ext`` (B, 8), ``noise`` (B, N, 4) or (B, 0, 4); ``traj`` and
     ``ctl`` are shared. Outputs ``y``, ``q_out``, ``tau``, ``u_next``, ``stats`` (B, N_STATS)
     and ``status`` (B,). The runs are handed out one at a time to the worker threads
-    (:func:`ilc_gym.kernel._fetch_add`); which thread runs which run changes no result.
+    (:func:`ilc_gym.sim.kernel._fetch_add`); which thread runs which run changes no result.
     """
     _trial_batch(
         pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next,

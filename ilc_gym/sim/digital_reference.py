@@ -1,7 +1,7 @@
 """Reference path of the sampled-data task: the same digital loop on scipy's ``solve_ivp``.
 
-Independent of :mod:`ilc_gym.digital_kernel`: the controller is written in numpy
-with the readable model terms of :class:`ilc_gym.model.Planar2LinkModel`, the plant is
+Independent of :mod:`ilc_gym.sim.digital_kernel`: the controller is written in numpy
+with the readable model terms of :class:`ilc_gym.physics.model.Planar2LinkModel`, the plant is
 integrated from sample to sample by DOP853 at tight tolerances under the held torque,
 and the Q-filter is scipy's own Butterworth design (``scipy.signal.butter``, bilinear
 transform with prewarping) run with ``lfilter`` forward and backward from the same
@@ -17,9 +17,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, lfilter, lfilter_zi
 
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.gains import validate_schedule
-from ilc_gym.simulator import ILCResult
+from ilc_gym.common.gains import validate_schedule
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.simulator import ILCResult
 
 __all__ = ["reference_run_digital"]
 

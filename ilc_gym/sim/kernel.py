@@ -3,13 +3,13 @@
 One *trial* integrates the closed loop of eq. (10) over the time grid with
 fixed-step RK4 and forms the next feedforward with the learning update of eq. (2).
 Everything here works on flat float64 arrays so that it can be compiled, cached and
-run in parallel over independent runs; :mod:`ilc_gym.simulator` is the friendly
+run in parallel over independent runs; :mod:`ilc_gym.sim.simulator` is the friendly
 layer on top.
 
 Parameter vectors (length 12) are laid out as ``ArmParams.as_array()`` followed by
 the friction code (0 = sign, 1 = tanh), the tanh width and the Coulomb argument
 (0 = velocity as in eq. 7, 1 = position as eq. 10 literally reads), see
-:meth:`ilc_gym.model.Planar2LinkModel.kernel_params`.
+:meth:`ilc_gym.physics.model.Planar2LinkModel.kernel_params`.
 
 Trajectory arrays have shape (2 n - 1, 3, 2): the desired (q, dq, ddq) on the RK4
 half-grid. Feedforward arrays have shape (n, 2) on the grid and are interpolated

@@ -6,9 +6,9 @@ measurement noise, encoder offsets) and the trial buffers, and runs trial l of a
 them with :meth:`LearningRun.trial`. It sits between the kernels and everything above
 them: the single env (one run), the vector env and the batched tuners (B runs) drive
 it; a kernel plugs in below it without changing them. Both kernels are behind it:
-:mod:`ilc_gym.kernel` (the paper's continuous loop, :class:`ilc_gym.ILCSimulator`)
-and :mod:`ilc_gym.digital_kernel` (the sampled-data loop,
-:class:`ilc_gym.digital.DigitalSimulator`).
+:mod:`ilc_gym.sim.kernel` (the paper's continuous loop, :class:`ilc_gym.ILCSimulator`)
+and :mod:`ilc_gym.sim.digital_kernel` (the sampled-data loop,
+:class:`ilc_gym.sim.digital.DigitalSimulator`).
 
 One run calls the kernel's serial ``trial`` on row views; several runs call its
 parallel ``trial_batch``. Both run the same compiled ``trial`` per run, so a batch
@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ilc_gym import digital_kernel, kernel
-from ilc_gym.digital import DigitalSimulator
-from ilc_gym.simulator import ILCSimulator
+from ilc_gym.sim import digital_kernel, kernel
+from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.simulator import ILCSimulator
 
 __all__ = ["LearningRun", "RunGroup"]
 
@@ -49,7 +49,7 @@ class LearningRun:
     state, ``ext`` (B, 8) limits and load, ``noise`` (B, n, 4) or (B, 0, 4), and for
     the digital task ``offset`` (B, 2) encoder zero offsets [rad].
 
-    After :meth:`trial`: ``stats`` (B, N_STATS) (see :func:`ilc_gym.kernel.trial`),
+    After :meth:`trial`: ``stats`` (B, N_STATS) (see :func:`ilc_gym.sim.kernel.trial`),
     ``status`` (B,) (0 completed, 1 diverged), ``q`` (B, n, 4) the true sampled state,
     ``y`` (B, n, 2) the measured positions and ``tau`` (B, n, 2) the applied torque
     (digital only), and ``u`` the feedforward
@@ -138,7 +138,7 @@ class LearningRun:
 
 class RunGroup:
     """B learning runs, each on its own simulator: the interface of :class:`LearningRun`
-    for runs that cannot share one kernel call (robots of :mod:`ilc_gym.family` differ in
+    for runs that cannot share one kernel call (robots of :mod:`ilc_gym.physics.family` differ in
     trajectory and, digital task, sample count, delay and encoder).
 
     Each run is a one-run :class:`LearningRun` whose per-run inputs and outputs are row

@@ -1,7 +1,7 @@
 """Reference path: the same learning run on scipy's adaptive ``solve_ivp``.
 
 Independent of the compiled kernel: it evaluates the closed loop of eq. (10) with
-the readable numpy terms of :class:`ilc_gym.model.Planar2LinkModel`, integrates with
+the readable numpy terms of :class:`ilc_gym.physics.model.Planar2LinkModel`, integrates with
 DOP853 at tight tolerances, samples on the same grid and applies the same update
 law, eq. (2). The feedforward is interpolated linearly between grid samples, exactly
 as the kernel does, so the two solve the same ODE and differ by integration error
@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ilc_gym.gains import validate_schedule
-from ilc_gym.simulator import ILCResult, ILCSimulator, TrialResult
+from ilc_gym.common.gains import validate_schedule
+from ilc_gym.sim.simulator import ILCResult, ILCSimulator, TrialResult
 
 __all__ = ["reference_run", "reference_trial"]
 

@@ -11,13 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ilc_gym import kernel
-from ilc_gym.gains import validate_gains, validate_schedule
-from ilc_gym.model import N_KERNEL_PARAMS, Planar2LinkModel, make_model
-from ilc_gym.params import ArmParams
-from ilc_gym.reward import is_monotone
-from ilc_gym.trajectory import DesiredTrajectory, get_trajectory
-from ilc_gym.validate import (
+from ilc_gym.common.gains import validate_gains, validate_schedule
+from ilc_gym.common.validate import (
     JOINT_LIMIT_MAX,
     TORQUE_MAX,
     check_choice,
@@ -25,6 +20,11 @@ from ilc_gym.validate import (
     check_range,
     finite_array,
 )
+from ilc_gym.envs.reward import is_monotone
+from ilc_gym.physics.model import N_KERNEL_PARAMS, Planar2LinkModel, make_model
+from ilc_gym.physics.params import ArmParams
+from ilc_gym.physics.trajectory import DesiredTrajectory, get_trajectory
+from ilc_gym.sim import kernel
 
 __all__ = [
     "DEFAULT_DIVERGENCE_BOUND",
@@ -440,7 +440,7 @@ def run_ilc(
     if backend == "numba":
         return sim.run(gains, n_trials, record=record)
     if backend == "scipy":
-        from ilc_gym.reference import reference_run
+        from ilc_gym.sim.reference import reference_run
 
         return reference_run(sim, gains, n_trials, record=record)
     raise ValueError(f"backend must be 'numba' or 'scipy', got {backend!r}")

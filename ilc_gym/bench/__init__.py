@@ -1,0 +1,1 @@
+"""``ilc-gym bench``: throughput of the kernels, the references and the env layer."""
