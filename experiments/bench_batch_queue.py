@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 
 from agents.study.jobstore import write_json_atomic
-from ilc_gym.bench.simulator import median_ratio, rotating_rounds
+from ilc_gym.bench.timing import median_ratio, rotating_rounds
 from ilc_gym.sim import digital_kernel
 from ilc_gym.sim.digital import DigitalSimulator
 from ilc_gym.sim.learning_run import LearningRun

@@ -3,7 +3,7 @@
 python experiments/bench_simulator.py --help
 """
 
-from ilc_gym.bench.simulator import main
+from ilc_gym.bench.cli import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

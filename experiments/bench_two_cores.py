@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from agents.study.jobstore import write_json_atomic
-from ilc_gym.bench.simulator import median_ratio, rotating_rounds
+from ilc_gym.bench.timing import median_ratio, rotating_rounds
 
 GAINS = (3000.0, 80.0, 3000.0, 40.0)  # ilc_gym.bench.digital.RIDGE_GAINS
 N_TRIALS = 40

@@ -3,7 +3,7 @@ never how fast they are)."""
 
 import json
 
-from ilc_gym.bench.simulator import main
+from ilc_gym.bench.cli import main
 
 
 def test_bench_digital_times_the_digital_reference_side_by_side(tmp_path):

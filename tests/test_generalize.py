@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from agents.study.generalize import generalize_from
-from agents.tuners.budget import task_constants
 from agents.tuners.evaluate import evaluate
-from agents.tuners.protocol import EnvConfig, TuningResult
+from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
 from ilc_gym.envs.reward import RewardConfig, episode_return
 from ilc_gym.physics.mismatch import heldout_models
 from ilc_gym.physics.model import make_model

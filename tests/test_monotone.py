@@ -8,7 +8,8 @@ import pytest
 import ilc_gym
 from agents.tuners.protocol import EnvConfig
 from ilc_gym import ENV_ID, PAPER_GAINS, gains_to_action
-from ilc_gym.envs.reward import MONOTONE_TOL_FACTOR, is_monotone, monotone_step
+from ilc_gym.common.monotone import is_monotone, monotone_step
+from ilc_gym.envs.reward import MONOTONE_TOL_FACTOR
 from ilc_gym.reproduce.paper import MONO_ATOL
 
 gym.register_envs(ilc_gym)

@@ -7,8 +7,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from agents.study.compare import ALL_METHODS, METHOD_CHOICES, TUNED_METHODS
-from agents.study.executors import tuned_hyperparams_sha256
-from agents.study.tune import METHODS, make_tuner, run_tuner
+from agents.tuners.hyperparams import tuned_hyperparams_sha256
+from agents.tuners.methods import METHODS, make_tuner, run_tuner
 from agents.tuners.rl import load_hyperparams
 
 DIGITAL = "TT3000DigitalILC-v0"
@@ -67,7 +67,7 @@ def test_a_resume_refuses_tuned_runs_made_with_another_tuned_file(command, tmp_p
     --out must not be mixed into the new tables: the resume names them; --overwrite reruns."""
     import json
 
-    from agents.study import executors as jobs
+    from agents.study import jobstore
     from ilc_gym.cli import main
 
     out = str(tmp_path / "o")
@@ -77,7 +77,7 @@ def test_a_resume_refuses_tuned_runs_made_with_another_tuned_file(command, tmp_p
             "--env-kwargs", json.dumps(ENV), "--out", out]  # fmt: skip
     assert main(argv) == 0
     assert main(argv) == 0  # same file: a plain resume
-    monkeypatch.setattr(jobs, "tuned_hyperparams_sha256", lambda algo: "0" * 64)  # a new search
+    monkeypatch.setattr(jobstore, "tuned_hyperparams_sha256", lambda algo: "0" * 64)  # a new search
     capsys.readouterr()
     assert main(argv) == 2
     err = capsys.readouterr().err

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 import ilc_gym
-from agents.tuners.budget import BudgetedEnv, episode_seed, task_constants
+from agents.tuners.budget import BudgetedEnv, episode_seed
 from agents.tuners.evaluate import evaluate
 from agents.tuners.grid import GridTuner, grid_levels, grid_points, levels_for_budget
 from agents.tuners.heuristic import HeuristicTuner, ladder
 from agents.tuners.optuna_tuner import OptunaTuner
-from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult
+from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult, task_constants
 
 # a coarse grid and short runs keep each tuner well under a second
 ENV = {"n_samples": 201, "budget": 10}

@@ -53,17 +53,18 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.study.executors import (
-    EXECUTORS,
+from agents.study.executors import EXECUTORS, run_jobs
+from agents.study.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
+from agents.study.jobstore import (
+    JobStore,
     atomic_write_text,
     check_out_dir,
     check_tuned_result,
     prepare_out,
-    run_jobs,
-    tuned_algo,
 )
-from agents.study.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
-from agents.study.tune import RL_METHODS, add_env_arguments, check_budget, env_kwargs_from_args
+from agents.study.options import add_env_arguments, check_budget, env_kwargs_from_args
+from agents.tuners.hyperparams import tuned_algo
+from agents.tuners.methods import RL_METHODS
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
 
@@ -119,8 +120,9 @@ def job_specs(
     return specs
 
 
-def _job_file(out: Path, method: str, seed: int) -> Path:
-    return out / "jobs" / f"{job_id(method, seed)}.json"
+def _jobs(out: Path) -> JobStore:
+    """The comparison's finished jobs: ``out/jobs/<method>__seed<seed>.json``."""
+    return JobStore(out / "jobs")
 
 
 def _clear_partial(out: Path, spec: dict[str, Any]) -> None:
@@ -153,21 +155,22 @@ def run_comparison(
     (out / "jobs").mkdir(parents=True, exist_ok=True)
     (out / "optuna").mkdir(exist_ok=True)
     specs = job_specs(methods, seeds, budget, out, env_kwargs, rl_overrides)
+    store = _jobs(out)
     todo = []
     for s in specs:
-        f = _job_file(out, s["method"], s["seed"])
-        if not f.is_file():
+        key = job_id(s["method"], s["seed"])
+        if not store.done(key):
             todo.append(s)
         elif tuned_algo(s["method"]) is not None:  # only those record their YAML's hash
-            sha = json.loads(f.read_text())["result"].get("extra", {}).get("hyperparams_sha256")
-            check_tuned_result(s["method"], sha, f"job {f.stem}")
+            sha = store.load(key)["result"].get("extra", {}).get("hyperparams_sha256")
+            check_tuned_result(s["method"], sha, f"job {key}")
     for spec in todo:
         _clear_partial(out, spec)
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="compare", unit="run",
                file=sys.stderr, disable=not progress)  # fmt: skip
 
     def on_done(row: dict[str, Any]) -> None:
-        atomic_write_text(_job_file(out, row["method"], row["seed"]), json.dumps(row, indent=1))
+        store.save(job_id(row["method"], row["seed"]), row)
         bar.update(1)
 
     try:
@@ -176,7 +179,7 @@ def run_comparison(
         bar.close()
     rows = []
     for spec in specs:
-        d = json.loads(_job_file(out, spec["method"], spec["seed"]).read_text())
+        d = store.load(job_id(spec["method"], spec["seed"]))
         rows.append({"method": d["method"], "seed": d["seed"],
                      "result": TuningResult.from_dict(d["result"]), "eval": d["eval"]})  # fmt: skip
     return rows
@@ -184,7 +187,8 @@ def run_comparison(
 
 def count_finished(out: Path, methods: list[str], seeds: list[int]) -> int:
     """How many of the comparison's jobs have a result file in ``out``."""
-    return sum(_job_file(out, m, s).is_file() for m in methods for s in seeds)
+    store = _jobs(out)
+    return sum(store.done(job_id(m, s)) for m in methods for s in seeds)
 
 
 def _fmt(values: list[float], fmt: str = ".3g") -> str:

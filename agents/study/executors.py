@@ -1,143 +1,30 @@
-"""Output folders that survive faults, and (method, seed) jobs on an executor.
+"""Where the jobs run: (method, seed) jobs on an executor, each result handed back here.
 
-Used by ``ilc-gym compare`` and ``ilc-gym tune``:
-
-- :func:`prepare_out` guards ``--out``: a folder is recognised by its manifest
-  ``command.json`` (the canonical config of the command that writes it). The same
-  config resumes; another one is refused (:class:`UsageError`) unless
-  ``overwrite``, which clears the folder first, so stale files never mix with new.
-- :func:`atomic_write_text` writes a file whole or not at all (temporary file in
-  the same folder, then ``os.replace``): a job killed by SIGKILL leaves either its
-  finished result or nothing.
-- :func:`run_jobs` runs job specs (plain dicts) through :func:`run_job` on an
-  executor: ``"local"`` (one after the other, in this process), ``"process"`` (a
-  process pool on this machine) or ``"ray"`` (Ray tasks, ``ray.remote``, on a local
-  Ray instance or the cluster at ``address``). Each finished job is handed to
-  ``on_done`` in this process the moment it arrives, so the driver writes every
-  result, wherever the job ran. A job's result does not depend on where it ran.
+:func:`run_jobs` runs job specs (plain dicts) through :func:`run_job` on an
+executor: ``"local"`` (one after the other, in this process), ``"process"`` (a
+process pool on this machine) or ``"ray"`` (Ray tasks, ``ray.remote``, on a local
+Ray instance or the cluster at ``address``). Each finished job is handed to
+``on_done`` in this process the moment it arrives, so the driver writes every
+result (to :mod:`agents.study.jobstore`), wherever the job ran. A job's result does
+not depend on where it ran.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import shutil
 import signal
-import tempfile
 from collections.abc import Callable, Iterable
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
-from ilc_gym.common.cli import UsageError, writable_dir
+from agents.tuners.evaluate import evaluate
+from agents.tuners.methods import run_tuner
+from ilc_gym.common.cli import UsageError
 
-__all__ = [
-    "EXECUTORS",
-    "MANIFEST",
-    "UsageError",
-    "atomic_write_text",
-    "check_out_dir",
-    "prepare_out",
-    "run_job",
-    "run_jobs",
-]
+__all__ = ["EXECUTORS", "run_job", "run_jobs"]
 
-MANIFEST = "command.json"
 EXECUTORS = ("local", "process", "ray")
 
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def check_out_dir(out: object, option: str = "--out") -> Path:
-    """``out`` as a Path to a folder that can be created and written, else UsageError."""
-    return writable_dir(out, option)
-
-
-def _canonical(config: dict[str, Any]) -> str:
-    return json.dumps(config, sort_keys=True, indent=1) + "\n"
-
-
-def prepare_out(out: Path, config: dict[str, Any], *, overwrite: bool) -> bool:
-    """Make ``out`` the folder of ``config``; True if it already was (a resume).
-
-    An existing non-empty folder whose manifest holds another config (or that has no
-    manifest) is refused unless ``overwrite``, which empties it first.
-    """
-    out = check_out_dir(out)
-    manifest = out / MANIFEST
-    text = _canonical(config)
-    resume = False
-    if out.is_dir() and any(out.iterdir()):
-        old = manifest.read_text() if manifest.is_file() else None
-        if overwrite:
-            for child in out.iterdir():
-                if child.is_dir() and not child.is_symlink():
-                    shutil.rmtree(child)
-                else:
-                    child.unlink()
-        elif old == text:
-            resume = True
-        else:
-            what = "results of another command" if old is not None else "files of unknown origin"
-            raise UsageError(
-                "--out",
-                f"{out} holds {what} (see {manifest.name}); choose another --out, or pass "
-                "--overwrite to clear it",
-            )
-    out.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        atomic_write_text(manifest, text)
-    return resume
-
-
-def tuned_hyperparams_sha256(algo: str) -> str:
-    """SHA-256 of ``agents/hyperparams/tuned/<algo>.yml``: what a ``<algo>-tuned`` run used."""
-    data = resources.files("agents").joinpath("hyperparams", "tuned", f"{algo}.yml").read_bytes()
-    return hashlib.sha256(data).hexdigest()
-
-
-def tuned_algo(method: str) -> str | None:
-    """The algorithm of a ``<algo>-tuned[-inc]`` method id, else None."""
-    base = method.removesuffix("-inc")
-    return base.removesuffix("-tuned") if base.endswith("-tuned") else None
-
-
-def check_tuned_result(method: str, sha256: str | None, what: str) -> None:
-    """Refuse a stored result of a ``-tuned`` RL method made with other hyperparameters.
-
-    A resume would otherwise mix runs made with an older ``agents/hyperparams/tuned``
-    file (from before a new ``ilc-gym rl-search``) into tables labelled with the new
-    one. Other methods pass.
-    """
-    algo = tuned_algo(method)
-    if algo is None:
-        return
-    if sha256 != tuned_hyperparams_sha256(algo):
-        raise UsageError(
-            "--out",
-            f"{what} ({method}) was run with other hyperparameters than "
-            f"agents/hyperparams/tuned/{algo}.yml now holds; choose another --out, or pass "
-            "--overwrite to run it again",
-        )
-
-
-# -- jobs ---------------------------------------------------------------------------------
 def run_job(spec: dict[str, Any]) -> dict[str, Any]:
     """One (method, seed) job: tune, then evaluate; returns a JSON-ready row.
 
@@ -145,9 +32,6 @@ def run_job(spec: dict[str, Any]) -> dict[str, Any]:
     storage (SQLite URL or None), run_dir (RL model folder or None). A pure function
     of ``spec``, so it can run in this process, a pool worker or a Ray task.
     """
-    from agents.study.tune import run_tuner
-    from agents.tuners.evaluate import evaluate
-
     method = spec["method"]
     base, mode = (
         (method[: -len("-inc")], "increment") if method.endswith("-inc") else (method, "absolute")

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.tuners.budget import make_vec, replay, summary, task_constants
-from agents.tuners.protocol import EnvConfig, TuningResult
+from agents.tuners.budget import make_vec, replay, summary
+from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
 from ilc_gym.physics.mismatch import HELDOUT_SEED
 
 __all__ = [

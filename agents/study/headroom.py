@@ -18,9 +18,9 @@ by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1
    softer gains from trial 1 on. Soft gains (one of :data:`SOFT_FACTORS` x robust) and
    theta are fitted on ``n_rule_pool`` training robots (seeds ``RULE_SEED + j``) only;
 4. **tuners from scratch** on each held-out draw with ``tuner_budget`` trials
-   (:func:`agents.study.tune.run_tuner`, env kwargs selecting the draw), and **meta-trained
+   (:func:`agents.tuners.methods.run_tuner`, env kwargs selecting the draw), and **meta-trained
    RL** (``meta_methods``, default PPO): each agent trained on ``robot_family="train"``
-   for ``ppo_timesteps`` steps (:func:`agents.study.tune.make_tuner`, so ``ppo-tuned`` etc. use
+   for ``ppo_timesteps`` steps (:func:`agents.tuners.methods.make_tuner`, so ``ppo-tuned`` etc. use
    the hyperparameters that ``ilc-gym rl-search`` found on training robots), then
    deployed on every held-out draw with no further tuning (its deterministic policy
    chooses each trial's gains from the observations). Row ``<method>-meta``.
@@ -50,10 +50,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.study.executors import check_out_dir, prepare_out
-from agents.study.jobstore import JobStore
-from agents.tuners.budget import make_vec, play, replay, task_constants
-from agents.tuners.protocol import EnvConfig
+from agents.study.jobstore import JobStore, check_out_dir, prepare_out
+from agents.tuners.budget import make_vec, play, replay
+from agents.tuners.methods import RL_METHODS, make_tuner, run_tuner
+from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.common.cli import Parser
 
 __all__ = [
@@ -111,7 +111,7 @@ class HeadroomConfig:
     """training steps (ILC trials) of every meta-trained RL agent on training robots (named
     for the first one, PPO); 0: no meta-trained RL"""
     meta_methods: tuple[str, ...] = ("ppo",)
-    """RL methods (:data:`agents.study.tune.RL_METHODS`) meta-trained on training robots; more
+    """RL methods (:data:`agents.tuners.methods.RL_METHODS`) meta-trained on training robots; more
     may be added on a rerun (the pieces already run are kept)"""
     horizon: int = field(default=40, init=False)
     """trials per episode (the env's default budget)"""
@@ -301,8 +301,6 @@ def oracle_piece(
 
 def tuner_piece(cfg: HeadroomConfig, method: str, i: int) -> dict[str, Any]:
     """``method`` tuning held-out draw ``i`` from scratch within ``tuner_budget``."""
-    from agents.study.tune import run_tuner
-
     res = run_tuner(method, cfg.tuner_budget, cfg.tuner_seed, cfg.env_kwargs("heldout", i))
     g = np.asarray(res.gains)
     return {"gains": (g[-1] if g.ndim == 2 else g).tolist(), "trials_spent": res.trials_spent,
@@ -320,8 +318,6 @@ def _meta_key(method: str) -> str:
 
 def meta_piece(cfg: HeadroomConfig, out: Path, method: str = "ppo") -> dict[str, Any]:
     """RL ``method`` meta-trained on training robots (``robot_family="train"``); model saved."""
-    from agents.study.tune import make_tuner
-
     tuner = make_tuner(method, out_dir=out / _meta_dir(method))
     res = tuner.tune(cfg.ppo_timesteps + cfg.horizon, cfg.tuner_seed, cfg.env_kwargs("train"))
     return {"model_path": f"{_meta_dir(method)}/model.zip", "train_steps": res.extra["train_steps"],
@@ -455,8 +451,6 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
                        help=f"(default {getattr(d, name)})")  # fmt: skip
     p.add_argument("--tuners", nargs="*", default=list(d.tuners), choices=[*TUNERS, "optuna-gp"])
-    from agents.study.tune import RL_METHODS
-
     p.add_argument(
         "--meta-methods", nargs="*", default=list(d.meta_methods), choices=RL_METHODS,
         help="RL agents meta-trained on training robots for --ppo-timesteps steps and "

@@ -17,8 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.study.executors import atomic_write_text
-from agents.study.jobstore import JobStore, write_json_atomic
+from agents.study.jobstore import JobStore, atomic_write_text, write_json_atomic
 from agents.study.stats import iqm, mean, performance_profile, stratified_bootstrap_ci
 
 __all__ = ["share_ci", "summarize", "write_outputs"]

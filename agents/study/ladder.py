@@ -53,7 +53,12 @@ from typing import Any
 import numpy as np
 
 from agents.study import stats
-from agents.study.jobstore import JobStore, write_json_atomic
+from agents.study.compare import ALL_METHODS, METHOD_CHOICES
+from agents.study.executors import EXECUTORS, run_jobs
+from agents.study.jobstore import JobStore, check_tuned_result, prepare_out, write_json_atomic
+from agents.study.options import add_env_arguments, env_kwargs_from_args
+from agents.tuners.evaluate import evaluate
+from agents.tuners.methods import run_tuner
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser
 
@@ -151,9 +156,6 @@ def run_job(
     rl_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One tuner run and its referee score, as a JSON-friendly record."""
-    from agents.study.tune import run_tuner
-    from agents.tuners.evaluate import evaluate
-
     base, mode = (method[: -len("-inc")], "increment") if method.endswith("-inc") else (
         method, "absolute")  # fmt: skip
     t0 = time.perf_counter()
@@ -199,8 +201,6 @@ def run_ladder(
     depend on where its job ran. ``shard=(k, n)`` keeps only every n-th job from the
     k-th on, so that n independent processes can share one ``out``.
     """
-    from agents.study.executors import check_tuned_result, run_jobs
-
     k, n = shard
     if not (isinstance(k, int) and isinstance(n, int) and 0 <= k < n):
         raise ValueError(f"shard must be (k, n) with 0 <= k < n, got {shard!r}")
@@ -236,8 +236,6 @@ def run_ladder(
 def best_known(records: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> tuple[float, str]:
     """(best known return, its source): reference gains of the env id (those inside the
     env's gain box), or a ladder run."""
-    from agents.tuners.evaluate import evaluate
-
     cfg = EnvConfig.from_env_kwargs(env_kwargs)
     g_max = float(cfg.env_kwargs.get("g_max", 20.0))  # a tuner cannot leave the gain box
     cands = [(evaluate(g, env_kwargs)["episode_return"], f"reference gains {label}")
@@ -395,10 +393,6 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym ladder``."""
-    from agents.study.compare import ALL_METHODS, METHOD_CHOICES
-    from agents.study.executors import EXECUTORS, prepare_out
-    from agents.study.tune import add_env_arguments, env_kwargs_from_args
-
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym ladder", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip

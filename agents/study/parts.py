@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.study.executors import atomic_write_text
+from agents.study.jobstore import atomic_write_text
 from ilc_gym.common.cli import Parser
 
 __all__ = ["PARTS", "Part", "index", "main", "mark_finished", "run_part", "state"]

@@ -61,7 +61,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.study.executors import atomic_write_text, prepare_out
+from agents.study.jobstore import atomic_write_text, prepare_out
+from agents.study.options import add_env_arguments, env_kwargs_from_args
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser
 
@@ -233,8 +234,6 @@ def search(
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym rl-search``."""
-    from agents.study.tune import add_env_arguments, env_kwargs_from_args
-
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym rl-search", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.study.executors import atomic_write_text
-from agents.tuners.budget import make_vec, replay, task_constants
-from agents.tuners.protocol import EnvConfig
+from agents.study.jobstore import atomic_write_text
+from agents.tuners.budget import make_vec, replay
+from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.common.cli import Parser
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 

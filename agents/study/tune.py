@@ -11,165 +11,20 @@ import json
 import shlex
 import sys
 from pathlib import Path
-from typing import Any
 
-from agents.study.executors import atomic_write_text, check_out_dir, prepare_out
-from agents.tuners.protocol import Tuner, TuningResult
-from ilc_gym.common.cli import Parser, UsageError, guarded, writable_file
+from agents.study.jobstore import atomic_write_text, check_out_dir, prepare_out
+from agents.study.options import (
+    add_env_arguments,
+    check_budget,
+    check_storage,
+    env_kwargs_from_args,
+)
+from agents.tuners.evaluate import evaluate
+from agents.tuners.methods import METHODS, RL_METHODS, run_tuner
+from agents.tuners.protocol import TuningResult
+from ilc_gym.common.cli import Parser, UsageError, guarded
 
-__all__ = [
-    "METHODS",
-    "RL_METHODS",
-    "add_env_arguments",
-    "check_budget",
-    "check_storage",
-    "env_kwargs_from_args",
-    "main",
-    "make_tuner",
-    "run_tuner",
-]
-
-METHODS = (
-    "heuristic", "grid", "optuna-tpe", "optuna-cmaes", "optuna-gp", "ppo", "sac", "td3",
-    "ppo-tuned", "sac-tuned", "td3-tuned",
-)  # fmt: skip
-#: RL method ids: the default hyperparameters, and those ``ilc-gym rl-search`` tuned
-RL_METHODS = ("ppo", "sac", "td3", "ppo-tuned", "sac-tuned", "td3-tuned")
-
-
-def make_tuner(
-    method: str,
-    *,
-    action_mode: str = "absolute",
-    out_dir: str | Path | None = None,
-    storage: str | None = None,
-    rl_overrides: dict[str, Any] | None = None,
-    tensorboard: str | Path | None = None,
-) -> Tuner:
-    """The tuner for ``method`` (RL methods in ``action_mode`` and logging to TensorBoard
-    in ``tensorboard``; others ignore both). ``<algo>-tuned`` is the RL agent with the
-    hyperparameters of ``agents/hyperparams/tuned/<algo>.yml`` (``ilc-gym rl-search``)."""
-    if method == "heuristic":
-        from agents.tuners.heuristic import HeuristicTuner
-
-        return HeuristicTuner()
-    if method == "grid":
-        from agents.tuners.grid import GridTuner
-
-        return GridTuner()
-    if method in ("optuna-tpe", "optuna-cmaes", "optuna-gp"):
-        from agents.tuners.optuna_tuner import OptunaTuner
-
-        return OptunaTuner(method.split("-")[1], storage=storage, out_dir=out_dir)
-    if method in RL_METHODS:
-        from agents.tuners.rl import RLTuner
-
-        return RLTuner(
-            method.removesuffix("-tuned"), action_mode, hyperparams=rl_overrides,
-            out_dir=out_dir, tensorboard=tensorboard, tuned=method.endswith("-tuned"),
-            # the tuned methods run as their search did (rl_search: 1 thread for all)
-            **({"torch_threads": 1} if method.endswith("-tuned") else {}),
-        )  # fmt: skip
-    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-
-
-def run_tuner(
-    method: str,
-    budget: int,
-    seed: int,
-    env_kwargs: dict[str, Any],
-    *,
-    action_mode: str = "absolute",
-    out_dir: str | Path | None = None,
-    storage: str | None = None,
-    rl_overrides: dict[str, Any] | None = None,
-    tensorboard: str | Path | None = None,
-) -> TuningResult:
-    """Build the tuner, run it and check it kept to its budget."""
-    tuner = make_tuner(
-        method, action_mode=action_mode, out_dir=out_dir, storage=storage,
-        rl_overrides=rl_overrides, tensorboard=tensorboard,
-    )  # fmt: skip
-    res = tuner.tune(budget, seed, env_kwargs)
-    if res.trials_spent > budget:
-        raise RuntimeError(f"{method} spent {res.trials_spent} > budget {budget}")
-    res.extra["env_kwargs"] = dict(env_kwargs)
-    return res
-
-
-def add_env_arguments(p: argparse.ArgumentParser) -> None:
-    """``--preset`` and ``--env-kwargs``, shared by ``tune`` and ``compare``."""
-    from agents.tuners.presets import PRESETS
-
-    p.add_argument(
-        "--preset",
-        default=None,
-        choices=sorted(PRESETS),
-        help="named env variant (agents/tuners/presets.py); --env-kwargs apply on top",
-    )
-    p.add_argument(
-        "--env-kwargs", default="{}",
-        help='JSON object of env kwargs, e.g. \'{"friction": "sign"}\'; "env_id" picks the env',
-    )  # fmt: skip
-
-
-def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any]:
-    """The env kwargs of ``--preset`` + ``--env-kwargs``, checked by building the env once.
-
-    Unknown keys, bad values and env ids that are not ilc_gym's raise
-    :class:`~ilc_gym.common.cli.UsageError` naming ``--env-kwargs`` (or ``--preset``),
-    before any computation.
-    """
-    from agents.tuners.presets import check_env_kwargs, resolve_env_kwargs
-
-    try:
-        kw = resolve_env_kwargs(args.preset, args.env_kwargs)
-    except ValueError as exc:
-        option = "--preset" if str(exc).startswith("preset") else "--env-kwargs"
-        raise UsageError(option, str(exc)) from None
-    try:
-        check_env_kwargs(kw)
-    except (ValueError, TypeError) as exc:
-        raise UsageError("--env-kwargs", str(exc)) from None
-    return kw
-
-
-def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) -> None:
-    """Refuse a budget below one learning run (one episode) for a method that needs one."""
-    from agents.tuners.protocol import EnvConfig
-
-    horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
-    runs = [m for m in methods if m.removesuffix("-inc") in ("heuristic", "grid")
-            or m.startswith("optuna")]  # fmt: skip
-    if runs and budget < horizon:
-        raise UsageError(
-            "--budget",
-            f"{budget} is below one learning run of {horizon} trials (the env's budget), "
-            f"which {', '.join(runs)} need; give --budget >= {horizon}",
-        )
-
-
-def check_storage(url: str | None) -> None:
-    """Refuse a malformed SQLAlchemy URL or one whose database driver is missing."""
-    if url is None:
-        return
-    try:
-        import sqlalchemy
-        from sqlalchemy.engine import make_url
-
-        parsed = make_url(url)
-        sqlalchemy.create_engine(parsed)  # loads the driver, connects to nothing
-    except ImportError as exc:
-        raise UsageError("--storage", f"the database driver is missing ({exc}); install it "
-                         "or use sqlite:///FILE") from None  # fmt: skip
-    except Exception as exc:  # ArgumentError, NoSuchModuleError, ...
-        msg = f"not a valid database URL {url!r} ({exc}); e.g. sqlite:///runs/optuna.db"
-        raise UsageError("--storage", msg) from None
-    if parsed.drivername.startswith("sqlite") and parsed.database:
-        try:
-            writable_file(parsed.database, "--storage")
-        except UsageError as exc:
-            raise UsageError("--storage", f"SQLite file: {exc}") from None
+__all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,8 +66,6 @@ def _main(argv: list[str]) -> int:
               "seed": args.seed, "action_mode": args.action_mode, "env_kwargs": env_kwargs,
               "storage": args.storage}  # fmt: skip
     resumed = prepare_out(out, config, overwrite=args.overwrite)
-    from agents.tuners.evaluate import evaluate
-
     path = out / f"{_result_name(args.method, args.action_mode)}__seed{args.seed}.json"
     if resumed and path.is_file():  # finished before: report it, compute nothing
         res = TuningResult.load(path)

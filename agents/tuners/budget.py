@@ -39,13 +39,13 @@ from typing import Any
 
 import numpy as np
 
-from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult
+from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult, task_constants
 from ilc_gym.common.gains import GainSpace, validate_gains
-from ilc_gym.envs.reward import is_monotone
+from ilc_gym.common.monotone import is_monotone
 
 __all__ = [
     "BudgetExceeded", "BudgetedEnv", "Episodes", "episode_seed", "gain_actions", "make_vec",
-    "play", "replay", "summary", "task_constants",
+    "play", "replay", "summary",
 ]  # fmt: skip
 
 
@@ -91,21 +91,6 @@ def make_vec(cfg: EnvConfig, num_envs: int) -> Any:
         return gym.make_vec(cfg.env_id, num_envs=num_envs, **kw)
     except TypeError as exc:  # an unknown keyword: the env's own message names it
         raise ValueError(f"env_kwargs: {exc}") from None
-
-
-def task_constants(cfg: EnvConfig) -> tuple[GainSpace, float, float]:
-    """The env's own (gain space, monotone tolerance [rad], divergence bound [rad]).
-
-    The tolerance is that of the env's tolerant ``info["monotone"]`` (its
-    ``monotone_tol`` kwarg, default 2 ``e_floor``), so every ``monotone_tol`` verdict
-    of the tuners and the referee is the env's."""
-    env = cfg.make()
-    try:
-        core = env.unwrapped.core
-        rc = core.reward_cfg
-        return core.space, float(rc.monotone_atol), float(rc.divergence_bound)
-    finally:
-        env.close()
 
 
 @dataclass

@@ -25,8 +25,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.tuners.budget import Episodes, make_vec, play, replay, summary, task_constants
-from agents.tuners.protocol import EnvConfig, TuningResult
+from agents.tuners.budget import Episodes, make_vec, play, replay, summary
+from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
 
 __all__ = ["PolicyPredictor", "evaluate", "rollout_episodes", "rollout_policy"]
 

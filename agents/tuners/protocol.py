@@ -27,9 +27,12 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ilc_gym.common.gains import GainSpace
 
 __all__ = [
     "DEFAULT_HORIZON",
@@ -39,6 +42,7 @@ __all__ = [
     "Tuner",
     "TuningResult",
     "registered_kwargs",
+    "task_constants",
 ]
 
 ENV_ID = "TT3000ILC-v0"
@@ -80,8 +84,6 @@ class EnvConfig:
         """[rad] the env's monotone tolerance: that of its tolerant ``info["monotone"]``
         (``monotone_tol`` kwarg, default 2 ``e_floor``), used by every ``monotone_tol``
         verdict of the tuners and the referee."""
-        from agents.tuners.budget import task_constants
-
         return task_constants(self)[1]
 
     def make(self, **overrides: Any) -> Any:
@@ -93,6 +95,21 @@ class EnvConfig:
             return gym.make(self.env_id, **kw)
         except TypeError as exc:  # an unknown keyword: the env's own message names it
             raise ValueError(f"env_kwargs: {exc}") from None
+
+
+def task_constants(cfg: EnvConfig) -> tuple[GainSpace, float, float]:
+    """The env's own (gain space, monotone tolerance [rad], divergence bound [rad]).
+
+    The tolerance is that of the env's tolerant ``info["monotone"]`` (its
+    ``monotone_tol`` kwarg, default 2 ``e_floor``), so every ``monotone_tol`` verdict
+    of the tuners and the referee is the env's."""
+    env = cfg.make()
+    try:
+        core = env.unwrapped.core
+        rc = core.reward_cfg
+        return core.space, float(rc.monotone_atol), float(rc.divergence_bound)
+    finally:
+        env.close()
 
 
 def registered_kwargs(env_id: str) -> dict[str, Any]:

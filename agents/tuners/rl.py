@@ -43,6 +43,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from agents.sb3_vec import make_sb3_vec_env
 from agents.tuners.evaluate import rollout_policy
+from agents.tuners.hyperparams import tuned_hyperparams_sha256
 from agents.tuners.protocol import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
 
 __all__ = [
@@ -312,8 +313,6 @@ class RLTuner:
             "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
         }
         if self.tuned:  # only then: the default methods' results stay byte for byte
-            from agents.study.executors import tuned_hyperparams_sha256
-
             extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
             extra["hyperparams_sha256"] = tuned_hyperparams_sha256(self.algo)
         if self.out_dir is not None:

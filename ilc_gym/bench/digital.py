@@ -23,7 +23,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from ilc_gym.bench.simulator import _interleaved_medians
+from ilc_gym.bench.timing import interleaved_medians
+from ilc_gym.envs.registration import DIGITAL_ENV_ID
 from ilc_gym.sim.digital import DigitalSimulator
 from ilc_gym.sim.learning_run import LearningRun
 from ilc_gym.sim.simulator import DEFAULT_N_SAMPLES, ILCSimulator
@@ -42,8 +43,6 @@ def bench_digital(
     reference_trials: int = 0,
 ) -> dict[str, float]:
     """Trials/s of the digital kernel, env and vector env, and of the continuous kernel."""
-    import ilc_gym  # noqa: F401  (registers the env ids)
-
     sim = DigitalSimulator()
     gains = np.array([RIDGE_GAINS])
     one = LearningRun(sim, 1, record=False)
@@ -53,9 +52,9 @@ def bench_digital(
     many_gains = np.ascontiguousarray(np.repeat(gains, batch, axis=0))
     vec_run = LearningRun(sim, num_envs, record=False)
     vec_gains = np.ascontiguousarray(np.repeat(gains, num_envs, axis=0))
-    env = gym.make("TT3000DigitalILC-v0").unwrapped
+    env = gym.make(DIGITAL_ENV_ID).unwrapped
     action = env.core.space.to_action(RIDGE_GAINS)
-    venv = gym.make_vec("TT3000DigitalILC-v0", num_envs=num_envs)
+    venv = gym.make_vec(DIGITAL_ENV_ID, num_envs=num_envs)
     vec_actions = np.repeat(action[None], num_envs, axis=0)
     cont = ILCSimulator(n_samples=DEFAULT_N_SAMPLES)
     cont_fine = ILCSimulator(n_samples=sim.n_samples)
@@ -94,7 +93,7 @@ def bench_digital(
     }
     for fn in fns.values():  # compile everything before timing
         fn()
-    t = _interleaved_medians(fns, repeats)
+    t = interleaved_medians(fns, repeats)
     out = {
         "n_samples": float(sim.n_samples),
         "digital_one_trials_per_s": n_trials / t["digital_one"],

@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 import gymnasium as gym
 import numpy as np
 
-from ilc_gym.bench.simulator import _interleaved_medians
+from ilc_gym.bench.timing import interleaved_medians
 from ilc_gym.common.gains import PAPER_GAINS
 from ilc_gym.envs.ilc_env import TT3000ILCEnv, gains_to_action
 from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
@@ -89,7 +89,7 @@ def bench_env(
         fns.update(_batch_fns(sim, nb, budget, g_env, action, n_samples))
     for fn in fns.values():  # compile and warm up
         fn()
-    t = _interleaved_medians(fns, repeats)
+    t = interleaved_medians(fns, repeats)
 
     def rate(key: str, runs: int = 1) -> float:
         return runs * budget / t[key]

@@ -15,7 +15,7 @@ from ilc_gym.common.cli import guarded
 #: subcommand -> (module with main(argv), one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("ilc_gym.cli.run", "one learning run at given gains; prints the e_l^max table"),
-    "bench": ("ilc_gym.bench.simulator", "measure kernel / reference / env throughput"),
+    "bench": ("ilc_gym.bench.cli", "measure kernel / reference / env throughput"),
     "reproduce": ("ilc_gym.reproduce.paper", "regenerate the paper's figures and comparison table"),
     "tune": ("agents.study.tune", "run one tuning policy on TT3000ILC-v0"),
     "compare": ("agents.study.compare", "compare every tuning policy on equal trial budgets"),

@@ -7,12 +7,12 @@ import json
 from ilc_gym.common.cli import Parser, UsageError, writable_file
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 from ilc_gym.physics.model import FRICTION_MODELS
+from ilc_gym.sim.run import run_ilc
 from ilc_gym.sim.simulator import (
     DEFAULT_FRICTION,
     DEFAULT_FRICTION_EPS,
     DEFAULT_N_SAMPLES,
     OPERATOR_POINTS,
-    run_ilc,
 )
 
 __all__ = ["main"]

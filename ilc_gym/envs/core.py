@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ilc_gym.common.gains import GainSpace, validate_gains
+from ilc_gym.common.monotone import monotone_step
 from ilc_gym.common.validate import (
     LOAD_STD_MAX,
     NOISE_STD_MAX,
@@ -43,7 +44,7 @@ from ilc_gym.common.validate import (
     finite_array,
     is_number,
 )
-from ilc_gym.envs.reward import RewardConfig, monotone_step, trial_reward
+from ilc_gym.envs.reward import RewardConfig, trial_reward
 from ilc_gym.envs.robot_family import ROBOT_FAMILY_SPLITS, RobotFamily, RobotTask, check_family
 from ilc_gym.physics.mismatch import draw_model, heldout_models
 from ilc_gym.physics.trajectory import TRAJECTORIES, DesiredTrajectory, get_trajectory
@@ -459,7 +460,7 @@ class EnvCore:
         self, e: float, e_prev: float | None, diverged: bool, trial: int, failed: bool = False
     ) -> tuple[float, bool, bool]:
         """(reward, tolerant monotone step, strict monotone step) of trial ``trial``
-        with e_l^max = ``e`` (:func:`ilc_gym.envs.reward.monotone_step`; a divergence is
+        with e_l^max = ``e`` (:func:`ilc_gym.common.monotone.monotone_step`; a divergence is
         never monotone).
 
         ``failed`` (a terminating limit violation) earns the divergence penalty, as a

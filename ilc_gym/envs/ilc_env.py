@@ -227,7 +227,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     (l), ``monotone``, ``monotone_strict`` and ``diverged``. ``monotone`` is True while
     no trial-to-trial rise of e_l^max so far exceeded ``monotone_tol`` (default
     2 ``e_floor``: rises at the integration floor, ~1e-6 rad at the paper's gains, are
-    wiggle, not a transient; :func:`ilc_gym.envs.reward.is_monotone`), the verdict the report
+    wiggle, not a transient; :func:`ilc_gym.common.monotone.is_monotone`), the verdict the report
     and the referee use; ``monotone_strict`` allows no rise at all. A divergence sets
     both False. Only with the option on
     (and then on every step; the mismatch keys also in the reset info):

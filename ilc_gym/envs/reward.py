@@ -19,15 +19,16 @@ A diverged trial ends the episode with ``r_min * (1 + remaining)``, the worst
 reward for itself and for every trial left in the budget, so that diverging is
 never cheaper than running on.
 
-Monotone convergence has one definition here, :func:`is_monotone` (a history) and
-:func:`monotone_step` (one trial, the same arithmetic), with two tolerances: strict
-(``atol = 0``, no rise at all) and tolerant (``atol = RewardConfig.monotone_atol``,
-default ``MONOTONE_TOL_FACTOR * e_floor`` = 2 e_floor), which ignores the wiggles of
-e_l^max at the integration floor. Near the floor (4.1e-6 rad on the default grid)
-e_l^max wiggles by up to ~1.4e-6 rad from trial to trial at the paper's gains, so the
-strict flag reads "not monotone" for a run that converges monotonically to the floor;
-the tolerant one is what the env reports as ``info["monotone"]``, the referee as
-``monotone_tol`` and the paper reproduction as its "tol" verdict.
+Monotone convergence has one definition, :func:`ilc_gym.common.monotone.is_monotone`
+(a history) and :func:`~ilc_gym.common.monotone.monotone_step` (one trial), with two
+tolerances: strict (``atol = 0``, no rise at all) and tolerant (``atol =
+RewardConfig.monotone_atol``, default ``MONOTONE_TOL_FACTOR * e_floor`` = 2 e_floor),
+which ignores the wiggles of e_l^max at the integration floor. Near the floor (4.1e-6
+rad on the default grid) e_l^max wiggles by up to ~1.4e-6 rad from trial to trial at
+the paper's gains, so the strict flag reads "not monotone" for a run that converges
+monotonically to the floor; the tolerant one is what the env reports as
+``info["monotone"]``, the referee as ``monotone_tol`` and the paper reproduction as its
+"tol" verdict.
 """
 
 from __future__ import annotations
@@ -43,33 +44,12 @@ __all__ = [
     "MONOTONE_TOL_FACTOR",
     "RewardConfig",
     "episode_return",
-    "is_monotone",
-    "monotone_step",
     "trial_reward",
 ]
 
 #: Default tolerance of the tolerant monotone flag, in units of ``e_floor``: a rise
 #: e_{l+1} - e_l <= 2 e_floor is floor wiggle, not a transient.
 MONOTONE_TOL_FACTOR = 2.0
-
-
-def is_monotone(e_max: np.ndarray, atol: float = 0.0) -> bool:
-    """True if e_{l+1}^max - e_l^max <= atol for every l (atol = 0: non-increasing).
-
-    The one definition of monotone convergence used by the env's flags, the
-    simulator's results, the tuners, the referee and the paper reproduction
-    (``atol`` > 0 ignores rises at the numerical floor; see the module docstring).
-    """
-    return bool(np.all(np.diff(np.asarray(e_max, dtype=np.float64)) <= atol))
-
-
-def monotone_step(e: float, e_prev: float | None, atol: float = 0.0) -> bool:
-    """:func:`is_monotone` for one trial: True if e - e_prev <= atol (or l = 0).
-
-    Same arithmetic as :func:`is_monotone`, so a flag and'ed over the trials equals
-    :func:`is_monotone` of the history bit for bit.
-    """
-    return e_prev is None or e - e_prev <= atol
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from ilc_gym.common.cli import Parser, writable_dir, writable_file
-from ilc_gym.envs.reward import RewardConfig, is_monotone
+from ilc_gym.common.monotone import is_monotone
+from ilc_gym.envs.reward import RewardConfig
 from ilc_gym.physics.model import convergence_condition
 from ilc_gym.physics.params import TT3000_ESTIMATED, TT3000_STANDARD
 from ilc_gym.reproduce.plots import plot_all

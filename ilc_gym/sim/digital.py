@@ -41,6 +41,7 @@ samples end exactly at the end of the trial (at 1 kHz over 2 pi s: 6,283 interva
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -48,6 +49,7 @@ from ilc_gym.common.gains import validate_gains, validate_schedule
 from ilc_gym.common.validate import check_int, check_real, finite_array
 from ilc_gym.physics.trajectory import get_trajectory
 from ilc_gym.sim import digital_kernel, kernel
+from ilc_gym.sim.learning_run import LearningRun
 from ilc_gym.sim.simulator import (
     BatchResult,
     ILCResult,
@@ -86,6 +88,8 @@ class DigitalSimulator(ILCSimulator):
             trajectory, divergence bound, joint limits, load torque), except
             ``n_samples`` (set by the rate) and ``operator`` (L = A_hat(q_l), eq. 10).
     """
+
+    digital: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -181,8 +185,6 @@ class DigitalSimulator(ILCSimulator):
         ``encoder_offset`` (2,) [rad] is the zero offset of the encoders (the env
         draws it per episode within one count). See :meth:`ILCSimulator.run`.
         """
-        from ilc_gym.sim.learning_run import LearningRun
-
         n_trials = check_int(n_trials, "n_trials", 1)
         schedule = validate_schedule(gains, n_trials)
         lr = LearningRun(self, 1)
@@ -213,8 +215,6 @@ class DigitalSimulator(ILCSimulator):
         encoder_offsets: np.ndarray | None = None,
     ) -> BatchResult:
         """B independent sampled-data runs, each trial of all B in one parallel call."""
-        from ilc_gym.sim.learning_run import LearningRun
-
         n_trials = check_int(n_trials, "n_trials", 1)
         schedules = batch_schedules(gains, n_trials)
         nb = schedules.shape[0]

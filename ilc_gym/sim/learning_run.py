@@ -20,7 +20,6 @@ from __future__ import annotations
 import numpy as np
 
 from ilc_gym.sim import digital_kernel, kernel
-from ilc_gym.sim.digital import DigitalSimulator
 from ilc_gym.sim.simulator import ILCSimulator
 
 __all__ = ["LearningRun", "RunGroup"]
@@ -36,7 +35,7 @@ class LearningRun:
 
     Args:
         sim: an :class:`ILCSimulator` (continuous, paper eq. 10) or a
-            :class:`DigitalSimulator` (sampled-data).
+            :class:`~ilc_gym.sim.digital.DigitalSimulator` (sampled-data).
         n_runs: B, the number of independent runs.
         noise: allocate the measurement-noise buffer ``noise`` (B, n, 4); without it
             the kernels see "no noise".
@@ -65,7 +64,7 @@ class LearningRun:
         nb, n = int(n_runs), sim.n_samples
         self.sim = sim
         self.n_runs = nb
-        self.digital = isinstance(sim, DigitalSimulator)
+        self.digital = sim.digital  # which kernel: the simulator says
         self.pt = _rows(sim.pt, nb)
         self.pe = _rows(sim.pe, nb)
         self.x0 = _rows(sim.x0, nb)

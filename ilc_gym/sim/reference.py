@@ -13,7 +13,6 @@ It is slow (about a second per trial) and meant for validation.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ilc_gym.common.gains import validate_schedule
 from ilc_gym.sim.simulator import ILCResult, ILCSimulator, TrialResult
@@ -45,6 +44,10 @@ def reference_trial(
     sim: ILCSimulator, u: np.ndarray, w: np.ndarray, gains: np.ndarray
 ) -> tuple[TrialResult, np.ndarray, np.ndarray, np.ndarray]:
     """One trial on ``solve_ivp``; same signature and outputs as ``ILCSimulator.trial``."""
+    # imported here: scipy.integrate takes about a second to import, and `import
+    # ilc_gym` reaches this module (through run_ilc) without needing it
+    from scipy.integrate import solve_ivp
+
     t_grid = sim.t
     h = sim.h
 

@@ -2,16 +2,18 @@
 
 :class:`ILCSimulator` holds one configuration (plant, model, friction, trajectory,
 grid) and runs trials on the compiled kernel or, for validation, on the scipy
-reference. :func:`run_ilc` is the one-call entry point.
+reference (:func:`ilc_gym.sim.run.run_ilc` is the one-call entry point).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from ilc_gym.common.gains import validate_gains, validate_schedule
+from ilc_gym.common.monotone import is_monotone
 from ilc_gym.common.validate import (
     JOINT_LIMIT_MAX,
     TORQUE_MAX,
@@ -20,7 +22,6 @@ from ilc_gym.common.validate import (
     check_range,
     finite_array,
 )
-from ilc_gym.envs.reward import is_monotone
 from ilc_gym.physics.model import N_KERNEL_PARAMS, Planar2LinkModel, make_model
 from ilc_gym.physics.params import ArmParams
 from ilc_gym.physics.trajectory import DesiredTrajectory, get_trajectory
@@ -36,7 +37,6 @@ __all__ = [
     "ILCResult",
     "ILCSimulator",
     "TrialResult",
-    "run_ilc",
 ]
 
 #: Default Coulomb model: ``"tanh"`` with width 0.01 rad/s (see README, "Friction").
@@ -223,6 +223,10 @@ class ILCSimulator:
             the model does not know). Default: zero.
     """
 
+    #: which kernel runs this configuration: the continuous one here, the sampled-data one
+    #: in :class:`ilc_gym.sim.digital.DigitalSimulator` (read by the learning run)
+    digital: ClassVar[bool] = False
+
     def __init__(
         self,
         *,
@@ -393,54 +397,3 @@ class ILCSimulator:
         if v.shape != (nb, default.size) or not np.all(np.isfinite(v)):
             raise ValueError(f"{name} must be finite with shape ({nb}, {default.size})")
         return v
-
-
-def run_ilc(
-    gains: object,
-    n_trials: int = 40,
-    *,
-    friction: str = DEFAULT_FRICTION,
-    friction_eps: float = DEFAULT_FRICTION_EPS,
-    plant: str | ArmParams | dict = "standard",
-    model: str | ArmParams | dict = "estimated",
-    trajectory: str | DesiredTrajectory | np.ndarray = "paper_eq9",
-    n_samples: int = DEFAULT_N_SAMPLES,
-    operator: str = "previous",
-    divergence_bound: float = DEFAULT_DIVERGENCE_BOUND,
-    coulomb_argument: str = "velocity",
-    torque_limits: object = None,
-    joint_limits: object = None,
-    load_torque: object = (0.0, 0.0),
-    record: bool = False,
-    backend: str = "numba",
-) -> ILCResult:
-    """Simulate a PD-P NILC learning run on the TT3000 (paper eqs. 2, 3, 10).
-
-    Args:
-        gains: (Kp, Kv, Lp, Lv), non-negative, or a schedule of shape (n_trials, 4).
-        n_trials: number of trials l = 0 .. n_trials - 1; trial 0 runs on u_0 = 0.
-        backend: ``"numba"`` (compiled RK4 kernel) or ``"scipy"`` (``solve_ivp``
-            reference, slow, for validation).
-        Other keywords: see :class:`ILCSimulator`.
-
-    Returns:
-        An :class:`ILCResult`; ``res.e_max[l]`` is e_l^max [rad].
-
-    Example:
-        >>> res = run_ilc((1, 8, 2, 8), n_trials=40)
-        >>> res.e_max.shape, res.diverged
-        ((40,), False)
-    """
-    sim = ILCSimulator(
-        friction=friction, friction_eps=friction_eps, plant=plant, model=model,
-        trajectory=trajectory, n_samples=n_samples, operator=operator,
-        divergence_bound=divergence_bound, coulomb_argument=coulomb_argument,
-        torque_limits=torque_limits, joint_limits=joint_limits, load_torque=load_torque,
-    )  # fmt: skip
-    if backend == "numba":
-        return sim.run(gains, n_trials, record=record)
-    if backend == "scipy":
-        from ilc_gym.sim.reference import reference_run
-
-        return reference_run(sim, gains, n_trials, record=record)
-    raise ValueError(f"backend must be 'numba' or 'scipy', got {backend!r}")
