@@ -1,1 +1,57 @@
-"""Tuning policies for TT3000ILC-v0 and their comparison (one protocol: agents.tuners.protocol)."""
+"""Tuning policies for the ilc-gym tasks and their comparison.
+
+One protocol (:mod:`agents.tuners.protocol`): every tuner is called as
+``tuner.tune(budget, seed, env_kwargs)`` and returns a :class:`TuningResult`, scored by
+one referee, :func:`evaluate`. The tuners and the referee are importable from here
+(``agents.GridTuner``), wherever their modules live; the optional ones (Optuna, the RL
+agents, which need the ``tune`` and ``rl`` extras) are imported on first use.
+
+Layout: :mod:`agents.tuners` (the protocol, the trial budget, the tuners, the referee,
+the env presets), :mod:`agents.study` (the commands that run studies over them, their
+statistics and job store) and :mod:`agents.sb3_vec` (the SB3 adapter of the vector env).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = [
+    "BudgetExceeded",
+    "EnvConfig",
+    "GridTuner",
+    "HeuristicTuner",
+    "OptunaTuner",
+    "RLTuner",
+    "Tuner",
+    "TuningResult",
+    "evaluate",
+    "make_tuner",
+]
+
+#: public name -> the module that defines it
+_HOMES = {
+    "BudgetExceeded": "agents.tuners.protocol",
+    "EnvConfig": "agents.tuners.protocol",
+    "Tuner": "agents.tuners.protocol",
+    "TuningResult": "agents.tuners.protocol",
+    "HeuristicTuner": "agents.tuners.heuristic",
+    "GridTuner": "agents.tuners.grid",
+    "OptunaTuner": "agents.tuners.optuna_tuner",
+    "RLTuner": "agents.tuners.rl",
+    "evaluate": "agents.tuners.evaluate",
+    "make_tuner": "agents.tuners.methods",
+}
+
+
+def __getattr__(name: str) -> Any:
+    # imported on first use: `import agents` stays cheap and works without the extras
+    if name not in _HOMES:
+        raise AttributeError(f"module 'agents' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
