@@ -24,7 +24,7 @@ def _tune(*extra: str, out: str = "{out}") -> list[str]:
 
 def _cmp(*extra: str, out: str = "{out}") -> list[str]:
     return ["compare", "--methods", "heuristic", "--seeds", "0", "--budget", "20",
-            "--env-kwargs", ENV, "--out", out, *extra]  # fmt: skip
+            "--env", "TT3000ILC-v0", "--env-kwargs", ENV, "--out", out, *extra]  # fmt: skip
 
 
 def _sens(*extra: str) -> list[str]:
@@ -48,6 +48,9 @@ BAD_CALLS = [
     (["run", "--trials", "2", "--json", "/proc/x/out.json"], "--json"),
     (["run", "--trials", "2", "--json", ""], "--json"),
     (["run", "--trials", "2", "--json", "{tmp}"], "--json"),
+    (["run", "--env", "Nope-v0"], "--env"),
+    (["run", "--n-samples", "101"], "--n-samples"),  # the digital task has no grid option
+    (["run", "--env", "TT3000DigitalILC-v0", "--operator", "current"], "--operator"),
     # ilc-gym sensitivity
     (_sens("--seeds", "1"), "--seeds"),
     (_sens("--env-kwargs", "{"), "--env-kwargs"),
@@ -134,6 +137,14 @@ BAD_CALLS = [
     (_tune("--env-kwargs", '{"n_samples": "many"}'), "--env-kwargs"),
     (_tune("--env-kwargs", '{"torque_limits": [1, -1]}'), "--env-kwargs"),
     (_tune("--preset", "nope"), "--preset"),
+    (_tune("--env", "CartPole-v1"), "--env"),
+    (_tune("--env", "TT3000ILC-v0", "--preset", "digital"), "--preset"),
+    (_tune("--env", "Vertical2LinkILC-v0", "--preset", "digital"), "--preset"),
+    (_tune("--env-kwargs", '{"env_id": "TT3000ILC-v0"}'), "give the env with --env"),
+    (_sens("--env", "nope"), "--env"),
+    (["headroom", "--env", "Vertical2LinkILC-v0", "--out", "{out}"], "--env"),
+    (["ladder", "--env", "nope", "--out", "{out}"], "--env"),
+    (["rl-search", "--algo", "ppo", "--env", "nope", "--out", "{out}"], "--env"),
     # ilc-gym compare
     (_cmp("--budget", "0"), "--budget"),
     (_cmp("--budget", "5"), "--budget"),
@@ -150,6 +161,7 @@ BAD_CALLS = [
     (_cmp("--rl-net-arch", "0"), "--rl-net-arch"),
     (_cmp("--env-kwargs", '{"g_max": 1e306}'), "--env-kwargs"),
     (_cmp("--generalize-from", "/nonexistent/dir"), "--generalize-from"),
+    (_cmp("--env", "TT3000ilc-v0"), "--env"),
     # ilc-gym reproduce, and the dispatcher
     (["reproduce", "--out", "/proc/x"], "--out"),
     (["reproduce", "--variant", "nope"], "--variant"),

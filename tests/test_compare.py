@@ -11,12 +11,15 @@ pytest.importorskip("stable_baselines3")
 
 from agents.study.compare import ALL_METHODS, main
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 
 def test_compare_quick_writes_table_csv_json_and_plots(tmp_path):
     out = tmp_path / "cmp"
     argv = [
         "--quick", "--budget", "40", "--seeds", "0", "1", "--out", str(out),
-        "--rl-net-arch", "16", "--env-kwargs", '{"n_samples": 201, "budget": 10}',
+        "--rl-net-arch", "16", *V0, "--env-kwargs", '{"n_samples": 201, "budget": 10}',
     ]  # fmt: skip
     assert main(argv) == 0
     for name in ("table.md", "summary.csv", "results.json", "timing.json",

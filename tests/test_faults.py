@@ -23,10 +23,13 @@ pytest.importorskip("optuna")
 from agents.study.compare import main as compare_main
 from agents.tuners.optuna_tuner import OptunaTuner, StudyBusy
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 ENV = {"n_samples": 201, "budget": 10}
 #: 4 quick jobs (heuristic, grid) then 2 Optuna jobs of ~20 trials each
 ARGS = ["--methods", "heuristic", "grid", "optuna-tpe", "--seeds", "0", "1", "--budget", "200",
-        "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+        *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
 DETERMINISTIC = ("results.json", "summary.csv")
 
 
@@ -87,7 +90,7 @@ def test_an_interrupted_comparison_resumes_to_identical_tables(sig, tmp_path, re
 def test_an_out_of_another_command_is_refused_and_overwrite_clears_it(tmp_path, capsys):
     out = tmp_path / "cmp"
     small = ["--methods", "heuristic", "--seeds", "0", "--budget", "10",
-             "--env-kwargs", json.dumps(ENV), "--out", str(out)]  # fmt: skip
+             *V0, "--env-kwargs", json.dumps(ENV), "--out", str(out)]  # fmt: skip
     assert compare_main(small) == 0
     (out / "stale.txt").write_text("old")
     other = [a if a != "heuristic" else "grid" for a in small]
@@ -106,7 +109,7 @@ def test_an_out_with_unknown_files_is_refused(tmp_path, capsys):
     out = tmp_path / "cmp"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    argv = ["--methods", "heuristic", "--seeds", "0", "--budget", "10", "--env-kwargs",
+    argv = ["--methods", "heuristic", "--seeds", "0", "--budget", "10", *V0, "--env-kwargs",
             json.dumps(ENV), "--out", str(out)]  # fmt: skip
     assert compare_main(argv) == 2
     assert "unknown origin" in capsys.readouterr().err
@@ -115,7 +118,7 @@ def test_an_out_with_unknown_files_is_refused(tmp_path, capsys):
 
 def _executor_matches_local(executor: str, tmp_path: Path) -> None:
     argv = ["--methods", "heuristic", "optuna-cmaes", "--seeds", "0", "1", "--budget", "20",
-            "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+            *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
     local, other = tmp_path / "local", tmp_path / executor
     assert compare_main([*argv, "--out", str(local)]) == 0
     extra = ["--executor", executor, "--workers", "2"]
@@ -162,7 +165,7 @@ def test_a_rerun_study_resumes_without_simulating_again(tmp_path):
 def test_a_killed_tune_resumes_and_the_budget_holds(tmp_path):
     out = tmp_path / "tune"
     argv = _cli("tune", "--method", "optuna-tpe", "--budget", "300", "--seed", "0",
-                "--env-kwargs", json.dumps(ENV), "--out", str(out))  # fmt: skip
+                *V0, "--env-kwargs", json.dumps(ENV), "--out", str(out))  # fmt: skip
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     db = out / "optuna.db"
     deadline = time.monotonic() + 240
@@ -201,6 +204,7 @@ def test_two_concurrent_tunes_on_one_sqlite_storage_never_lose_trials(tmp_path):
                 "200",
                 "--seed",
                 "0",
+                *V0,
                 "--env-kwargs",
                 json.dumps(ENV),
                 "--storage",
@@ -250,7 +254,7 @@ def test_a_live_lock_makes_the_second_tuner_refuse(tmp_path):
 def test_an_interrupted_tune_stops_in_one_line_and_resumes_within_its_budget(tmp_path):
     out = tmp_path / "tune"
     argv = _cli("tune", "--method", "optuna-tpe", "--budget", "300", "--seed", "1",
-                "--env-kwargs", json.dumps(ENV), "--out", str(out))  # fmt: skip
+                *V0, "--env-kwargs", json.dumps(ENV), "--out", str(out))  # fmt: skip
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     db = out / "optuna.db"
     deadline = time.monotonic() + 240

@@ -17,6 +17,9 @@ from ilc_gym.physics.model import make_model
 from ilc_gym.physics.params import TT3000_ESTIMATED
 from ilc_gym.sim.simulator import ILCSimulator
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 ENV = {"n_samples": 201, "budget": 10}
 CONST = np.array([1.0, 8.0, 2.0, 8.0])
 SCHEDULE = np.linspace([0.5, 4.0, 1.0, 4.0], [2.0, 8.0, 4.0, 8.0], 10)
@@ -99,8 +102,9 @@ def test_closed_loop_rollout_of_a_saved_rl_model_adds_policy_rows(tmp_path):
     from agents.study.compare import main as compare_main
 
     out = tmp_path / "cmp"
-    assert compare_main(["--methods", "ppo", "--budget", "32", "--seeds", "0", "--out", str(out),
-                         "--rl-net-arch", "8", "--env-kwargs", json.dumps(ENV)]) == 0  # fmt: skip
+    argv = ["--methods", "ppo", "--budget", "32", "--seeds", "0", "--out", str(out),
+            "--rl-net-arch", "8", *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+    assert compare_main(argv) == 0
     generalize_from(out, tmp_path / "gen", spreads=(0.1,), n_draws=2, closed_loop=True)
     runs = json.loads((tmp_path / "gen" / "generalization.json").read_text())["runs"]
     assert sorted({(r["method"], r["spread"]) for r in runs}) == [

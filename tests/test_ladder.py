@@ -11,6 +11,9 @@ pytest.importorskip("optuna")
 from agents.study import ladder
 from agents.study.jobstore import JobStore, write_json_atomic
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 #: a coarse grid and 10-trial episodes keep each run well under a second
 ENV = {"n_samples": 201, "budget": 10}
 
@@ -151,16 +154,18 @@ def test_the_cli_refuses_to_mix_another_tasks_results_into_its_out(tmp_path, cap
 
     out = str(tmp_path / "l")
     base = ["ladder", "--methods", "grid", "--budgets", "20", "--seeds", "1", "--out", out]
-    assert main([*base, "--env-kwargs", json.dumps(ENV)]) == 0
+    assert main([*base, *V0, "--env-kwargs", json.dumps(ENV)]) == 0
     first = (tmp_path / "l" / "ladder.json").read_text()
     # more seeds of the same task: a resume that extends it
-    assert main([*base[:-4], "--seeds", "2", "--out", out, "--env-kwargs", json.dumps(ENV)]) == 0
+    assert (
+        main([*base[:-4], "--seeds", "2", "--out", out, *V0, "--env-kwargs", json.dumps(ENV)]) == 0
+    )
     assert len(list((tmp_path / "l" / "jobs").glob("*.json"))) == 2
     other = dict(ENV, friction="sign")
     capsys.readouterr()
-    assert main([*base, "--env-kwargs", json.dumps(other)]) == 2
+    assert main([*base, *V0, "--env-kwargs", json.dumps(other)]) == 2
     assert "--out" in capsys.readouterr().err
-    assert main([*base, "--env-kwargs", json.dumps(other), "--overwrite"]) == 0
+    assert main([*base, *V0, "--env-kwargs", json.dumps(other), "--overwrite"]) == 0
     assert (tmp_path / "l" / "ladder.json").read_text() != first
 
 
@@ -169,7 +174,7 @@ def test_no_run_writes_partial_tables_that_name_the_missing_runs(tmp_path):
 
     out = tmp_path / "l"
     argv = ["ladder", "--methods", "grid", "--budgets", "20", "--seeds", "2", "--out", str(out),
-            "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+            *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
     assert main([*argv, "--shard", "0/2"]) == 0  # one of the two runs
     assert main([*argv, "--no-run"]) == 0
     assert len(list((out / "jobs").glob("*.json"))) == 1  # nothing more was run

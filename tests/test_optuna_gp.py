@@ -15,6 +15,9 @@ pytest.importorskip("torch")
 from agents.study.tune import main as tune_main  # noqa: E402
 from agents.tuners.optuna_tuner import OptunaTuner  # noqa: E402
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 #: the optimum of the synthetic problem, in gain units (log-space quadratic)
 X_STAR = (3.0, 0.2)
 
@@ -52,7 +55,7 @@ def test_tune_optuna_gp_smoke_on_tt3000(tmp_path, capsys):
     # 12 Optuna trials of 10 ILC trials on a coarse grid: 10 random + 2 from the GP
     kw = json.dumps({"n_samples": 201, "budget": 10})
     argv = ["--method", "optuna-gp", "--budget", "120", "--seed", "0", "--out", str(tmp_path),
-            "--env-kwargs", kw]  # fmt: skip
+            *V0, "--env-kwargs", kw]  # fmt: skip
     assert tune_main(argv) == 0
     res = json.loads((tmp_path / "optuna-gp__seed0.json").read_text())
     assert res["method"] == "optuna-gp"

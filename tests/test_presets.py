@@ -107,7 +107,8 @@ def test_noisy_preset_is_refereed_on_the_env_with_the_eval_seed():
 def test_compare_runs_a_preset_and_its_generalization_table(tmp_path):
     out = tmp_path / "cmp"
     argv = ["--methods", "heuristic", "grid", "--budget", "40", "--seeds", "0",
-            "--preset", "sign", "--env-kwargs", '{"n_samples": 201, "budget": 10}',
+            "--env", "TT3000ILC-v0", "--preset", "sign", "--env-kwargs",
+            '{"n_samples": 201, "budget": 10}',
             "--out", str(out), "--generalize", "--spreads", "0.1", "--n-draws", "2"]  # fmt: skip
     assert compare_main(argv) == 0
     rows = json.loads((out / "results.json").read_text())
@@ -115,3 +116,41 @@ def test_compare_runs_a_preset_and_its_generalization_table(tmp_path):
     table = (out / "generalization.md").read_text()
     assert "| 0.1 | heuristic | 2 |" in table and "| 0.1 | grid | 2 |" in table
     assert (out / "generalization.png").exists()
+
+
+# -- --env, --preset and --env-kwargs on the command line ----------------------------------
+def _cli_env_kwargs(*argv: str) -> dict:
+    from agents.study.options import add_env_arguments, env_kwargs_from_args
+    from ilc_gym.common.cli import Parser
+
+    p = Parser(prog="test")
+    add_env_arguments(p)
+    return env_kwargs_from_args(p, p.parse_args(list(argv)))
+
+
+def test_the_command_line_env_is_the_benchmark_unless_told_otherwise():
+    digital = {"env_id": "TT3000DigitalILC-v0"}
+    assert _cli_env_kwargs() == digital
+    assert _cli_env_kwargs("--env", "TT3000DigitalILC-v0") == digital
+    # the commands recorded before --env existed keep their canonical config
+    assert _cli_env_kwargs("--preset", "digital") == digital
+    vertical = _cli_env_kwargs("--preset", "vertical")
+    assert list(vertical.items()) == list(PRESETS["vertical"].items())  # env_id first
+    # the idealized task is the tuners' own default: its env_id is not written
+    assert _cli_env_kwargs("--env", "TT3000ILC-v0") == {}
+    assert _cli_env_kwargs("--env", "TT3000ILC-v0", "--preset", "sign") == {"friction": "sign"}
+    assert _cli_env_kwargs("--preset", "sign", "--env-kwargs", '{"budget": 5}') == {
+        **digital, "friction": "sign", "budget": 5}  # fmt: skip
+
+
+def test_a_preset_of_another_env_and_env_id_inside_env_kwargs_are_refused():
+    from ilc_gym.common.cli import UsageError
+
+    with pytest.raises(UsageError, match="--preset: digital is a variant of TT3000DigitalILC-v0"):
+        _cli_env_kwargs("--env", "TT3000ILC-v0", "--preset", "digital")
+    with pytest.raises(UsageError, match="give the env with --env TT3000ILC-v0") as exc:
+        _cli_env_kwargs("--env-kwargs", '{"env_id": "TT3000ILC-v0"}')
+    assert exc.value.option == "--env-kwargs"
+    # a kwarg the chosen env does not take names the env
+    with pytest.raises(UsageError, match=r"on TT3000DigitalILC-v0: .*n_samples"):
+        _cli_env_kwargs("--env-kwargs", '{"n_samples": 101}')

@@ -12,6 +12,9 @@ pytest.importorskip("stable_baselines3")
 from agents.study import rl_search
 from agents.tuners.rl import RLTuner, load_hyperparams
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 ENV = {"n_samples": 201, "budget": 10}
 
 
@@ -19,7 +22,7 @@ ENV = {"n_samples": 201, "budget": 10}
 def test_rl_search_writes_a_yaml_that_rl_tuner_accepts(tmp_path, algo):
     argv = ["--algo", algo, "--n-trials", "2", "--n-timesteps", "160", "--train-seeds", "0",
             "--eval-seeds", "7", "--out", str(tmp_path),
-            "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+            *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
     assert rl_search.main(argv) == 0
     summary = json.loads((tmp_path / "search.json").read_text())
     assert summary["n_trials"] == 2
@@ -79,12 +82,12 @@ def test_another_search_in_the_same_out_is_refused_and_the_task_is_in_the_yaml(t
     out = str(tmp_path / "s")
     argv = ["rl-search", "--algo", "ppo", "--n-timesteps", "96", "--train-seeds", "0",
             "--eval-seeds", "5", "--out", out]  # fmt: skip
-    assert main([*argv, "--n-trials", "1", "--env-kwargs", json.dumps(ENV)]) == 0
-    assert main([*argv, "--n-trials", "2", "--env-kwargs", json.dumps(ENV)]) == 0  # grows
+    assert main([*argv, "--n-trials", "1", *V0, "--env-kwargs", json.dumps(ENV)]) == 0
+    assert main([*argv, "--n-trials", "2", *V0, "--env-kwargs", json.dumps(ENV)]) == 0  # grows
     assert json.loads((tmp_path / "s" / "search.json").read_text())["n_trials"] == 2
     other = dict(ENV, friction="sign")
     capsys.readouterr()
-    assert main([*argv, "--n-trials", "2", "--env-kwargs", json.dumps(other)]) == 2
+    assert main([*argv, "--n-trials", "2", *V0, "--env-kwargs", json.dumps(other)]) == 2
     assert "--out" in capsys.readouterr().err
     header = (tmp_path / "s" / "ppo.yml").read_text()
     assert '# env kwargs of the search: {"budget": 10, "n_samples": 201}' in header

@@ -73,8 +73,9 @@ def test_a_resume_refuses_tuned_runs_made_with_another_tuned_file(command, tmp_p
     out = str(tmp_path / "o")
     sizes = (["--budgets", "20", "--seeds", "1"] if command == "ladder"
              else ["--budget", "20", "--seeds", "0"])  # fmt: skip
+    task = {k: v for k, v in ENV.items() if k != "env_id"}  # the env is --env on the CLI
     argv = [command, "--methods", "grid", "td3-tuned", *sizes, "--rl-net-arch", "16",
-            "--env-kwargs", json.dumps(ENV), "--out", out]  # fmt: skip
+            "--env", DIGITAL, "--env-kwargs", json.dumps(task), "--out", out]  # fmt: skip
     assert main(argv) == 0
     assert main(argv) == 0  # same file: a plain resume
     monkeypatch.setattr(jobstore, "tuned_hyperparams_sha256", lambda algo: "0" * 64)  # a new search

@@ -11,10 +11,13 @@ pytest.importorskip("optuna")
 
 from agents.study import parts as study
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 TINY = study.Part(
     "tiny_ladder",
     (("ladder", "--methods", "grid", "optuna-tpe", "--budgets", "20", "--seeds", "2",
-      "--env-kwargs", json.dumps({"n_samples": 201, "budget": 10}), "--out", "{out}"),),
+      *V0, "--env-kwargs", json.dumps({"n_samples": 201, "budget": 10}), "--out", "{out}"),),
     "ladder.json",
     "a tiny ladder",
 )  # fmt: skip

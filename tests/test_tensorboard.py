@@ -14,6 +14,9 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from agents.tuners.rl import RLTuner
 
+#: these tests run on the fast continuous task (the CLI default is the digital one)
+V0 = ("--env", "TT3000ILC-v0")
+
 FAST_ENV = {"n_samples": 201, "budget": 10}
 
 
@@ -38,7 +41,7 @@ def test_tune_cli_tensorboard_option_writes_loadable_event_files(tmp_path):
     # the smallest CLI budget with a logged PPO iteration: rollouts of 2048 env steps
     cmd = [sys.executable, "-m", "ilc_gym.cli", "tune", "--method", "ppo", "--budget", "4096",
            "--out", str(tmp_path / "out"), "--tensorboard", str(tmp_path / "tb"),
-           "--env-kwargs", '{"n_samples": 201, "budget": 10}']  # fmt: skip
+           *V0, "--env-kwargs", '{"n_samples": 201, "budget": 10}']  # fmt: skip
     subprocess.run(cmd, check=True, cwd=tmp_path, capture_output=True, timeout=600)
     run = tmp_path / "tb" / "ppo__seed0"
     assert list(run.glob("events.out.tfevents.*"))
@@ -49,7 +52,7 @@ def test_tune_cli_tensorboard_option_creates_the_run_folder(tmp_path):
     from agents.study.tune import main
 
     assert main(["--method", "ppo", "--budget", "32", "--out", str(tmp_path / "out"),
-                 "--tensorboard", str(tmp_path / "tb"), "--env-kwargs",
+                 "--tensorboard", str(tmp_path / "tb"), *V0, "--env-kwargs",
                  '{"n_samples": 101, "budget": 4}']) == 0  # fmt: skip
     run = tmp_path / "tb" / "ppo__seed0"
     assert list(run.glob("events.out.tfevents.*"))

@@ -23,11 +23,13 @@ kept and the command that resumes. An ``--out`` of another command is refused un
 ``--overwrite`` (which clears it). ``--executor local|process|ray`` chooses where the
 jobs run (:mod:`agents.study.executors`); the results do not depend on it.
 
-Variants: ``--preset NAME`` (:mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON``
+The task: ``--env ID`` (default ``TT3000DigitalILC-v0``, the benchmark), a variant
+``--preset NAME`` (:mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON``; they
 reach every tuner and the evaluation. Generalization to held-out model mismatch
 (:mod:`agents.study.generalize`): ``--generalize`` after the comparison, or
-``--generalize-from DIR`` on an existing comparison's ``results.json`` (no tuning),
-write ``generalization.{md,csv,json,png}`` to ``--out``.
+``--generalize-from DIR`` on an existing comparison's ``results.json`` (no tuning, on
+the env those results were made on), write ``generalization.{md,csv,json,png}`` to
+``--out``.
 
 Method ids: heuristic, grid, optuna-tpe, optuna-cmaes, optuna-gp, ppo, sac, td3, the
 increment-mode agents ppo-inc, sac-inc, td3-inc, and ppo-tuned, sac-tuned, td3-tuned

@@ -54,7 +54,8 @@ from agents.study.jobstore import JobStore, check_out_dir, prepare_out
 from agents.tuners.budget import make_vec, play, replay
 from agents.tuners.methods import RL_METHODS, make_tuner, run_tuner
 from agents.tuners.protocol import EnvConfig, task_constants
-from ilc_gym.common.cli import Parser
+from ilc_gym.cli.options import add_env_option
+from ilc_gym.common.cli import Parser, UsageError
 
 __all__ = [
     "DIGITAL_ID",
@@ -444,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
     p = Parser(prog="ilc-gym headroom", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     d = HeadroomConfig()
-    p.add_argument("--env-id", default=d.env_id, choices=(DIGITAL_ID, "TT3000ILC-v0"))
+    add_env_option(p, default=d.env_id, what=" (its robot family)")
     for name in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds", "popsize",
                  "robust_generations", "oracle_generations", "oracle_seeds", "tuner_budget",
                  "tuner_seed", "ppo_timesteps"):  # fmt: skip
@@ -475,8 +476,12 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--popsize must be >= 2; --ppo-timesteps and --tuner-seed >= 0")
     if args.tuners and args.tuner_budget < 40:
         p.error("--tuner-budget must be >= 40 (one episode)")
-    cfg = HeadroomConfig(env_id=args.env_id, tuners=tuple(args.tuners),
+    cfg = HeadroomConfig(env_id=args.env, tuners=tuple(args.tuners),
                          meta_methods=tuple(dict.fromkeys(args.meta_methods)), **ints)  # fmt: skip
+    try:  # the env must carry the robot family (the vertical arm's plant is its own)
+        EnvConfig.from_env_kwargs(cfg.env_kwargs("heldout", 0))
+    except (ValueError, TypeError) as exc:
+        raise UsageError("--env", f"{args.env} has no robot family here ({exc})") from None
     out = check_out_dir(args.out)
     # meta_methods may grow on a rerun (each one's pieces are its own); the rest defines
     # every number, so another value is another study

@@ -5,54 +5,86 @@
 from __future__ import annotations
 
 import argparse
+import copy
+import json
 from typing import Any
 
+from agents.tuners.presets import PRESETS, check_env_kwargs, resolve_env_kwargs
+from agents.tuners.protocol import ENV_ID, EnvConfig
+from ilc_gym.cli.options import DEFAULT_ENV_ID, add_env_option
 from ilc_gym.common.cli import UsageError, writable_file
 
 __all__ = ["add_env_arguments", "check_budget", "check_storage", "env_kwargs_from_args"]
 
 
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
-    """``--preset`` and ``--env-kwargs``, shared by ``tune`` and ``compare``."""
-    from agents.tuners.presets import PRESETS
-
+    """``--env``, ``--preset`` and ``--env-kwargs``, shared by the study commands."""
+    add_env_option(p, default=None)
     p.add_argument(
         "--preset",
         default=None,
         choices=sorted(PRESETS),
-        help="named env variant (agents/tuners/presets.py); --env-kwargs apply on top",
+        help="named variant of the env (agents/tuners/presets.py); --env-kwargs apply on "
+        "top. The presets digital and vertical name their env (as --env does)",
     )
     p.add_argument(
-        "--env-kwargs", default="{}",
-        help='JSON object of env kwargs, e.g. \'{"friction": "sign"}\'; "env_id" picks the env',
+        "--env-kwargs", default="{}", metavar="JSON",
+        help='JSON object of env kwargs, e.g. \'{"friction": "sign"}\' (the env itself is '
+        "--env)",
     )  # fmt: skip
 
 
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        extra = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError("--env-kwargs", f"not valid JSON ({exc})") from None
+    if not isinstance(extra, dict):
+        raise UsageError("--env-kwargs", f"must be a JSON object, got {type(extra).__name__}")
+    if "env_id" in extra:
+        raise UsageError(
+            "--env-kwargs",
+            f'"env_id" is not an env kwarg: give the env with --env {extra["env_id"]}',
+        )
+    return extra
+
+
 def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any]:
-    """The env kwargs of ``--preset`` + ``--env-kwargs``, checked by building the env once.
+    """The env kwargs of ``--env`` + ``--preset`` + ``--env-kwargs``, checked by building
+    the env once, before any computation.
 
-    Unknown keys, bad values and env ids that are not ilc_gym's raise
-    :class:`~ilc_gym.common.cli.UsageError` naming ``--env-kwargs`` (or ``--preset``),
-    before any computation.
+    The env is ``--env``, else the preset's (``digital``, ``vertical``), else
+    :data:`~ilc_gym.cli.options.DEFAULT_ENV_ID`; a preset of another env than ``--env``
+    is refused. The result is the tuners' ``env_kwargs``: ``env_id`` first, the preset's
+    kwargs, then ``--env-kwargs``; ``env_id`` is left out for ``TT3000ILC-v0``, the
+    tuners' own default, so that a command on the idealized task writes the same
+    ``command.json`` and results as before ``--env`` existed. Bad JSON, ``"env_id"``
+    inside ``--env-kwargs``, unknown keys and bad values raise
+    :class:`~ilc_gym.common.cli.UsageError` naming the option.
     """
-    from agents.tuners.presets import check_env_kwargs, resolve_env_kwargs
-
+    extra = _json_object(args.env_kwargs)
+    preset = copy.deepcopy(PRESETS[args.preset]) if args.preset else {}
+    preset_env = preset.pop("env_id", None)
+    if args.env is not None and preset_env is not None and args.env != preset_env:
+        raise UsageError(
+            "--preset",
+            f"{args.preset} is a variant of {preset_env}, not of --env {args.env}; drop one",
+        )
+    env = args.env or preset_env or DEFAULT_ENV_ID
+    kw = {"env_id": env, **preset, **extra}
+    if env == ENV_ID:  # the tuners' default env id: not written (as before --env)
+        del kw["env_id"]
     try:
-        kw = resolve_env_kwargs(args.preset, args.env_kwargs)
-    except ValueError as exc:
-        option = "--preset" if str(exc).startswith("preset") else "--env-kwargs"
-        raise UsageError(option, str(exc)) from None
-    try:
+        kw = resolve_env_kwargs(None, kw)
         check_env_kwargs(kw)
     except (ValueError, TypeError) as exc:
-        raise UsageError("--env-kwargs", str(exc)) from None
+        option = "--preset" if args.preset and not extra else "--env-kwargs"
+        raise UsageError(option, f"on {env}: {exc}") from None
     return kw
 
 
 def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) -> None:
     """Refuse a budget below one learning run (one episode) for a method that needs one."""
-    from agents.tuners.protocol import EnvConfig
-
     horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
     runs = [m for m in methods if m.removesuffix("-inc") in ("heuristic", "grid")
             or m.startswith("optuna")]  # fmt: skip

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from agents.study.jobstore import atomic_write_text
 from ilc_gym.common.cli import Parser
+from ilc_gym.envs.registration import DIGITAL_ENV_ID, ENV_ID
 
 __all__ = ["PARTS", "Part", "index", "main", "mark_finished", "run_part", "state"]
 
@@ -70,8 +71,8 @@ def _rl_search_commands(env_kwargs: str | None = None) -> tuple[tuple[str, ...],
             "--eval-seeds",
             "2000",
             "2001",
-            "--preset",
-            "digital",
+            "--env",
+            DIGITAL_ENV_ID,
             *extra,
             "--out",
             "{out}/" + algo,
@@ -83,7 +84,7 @@ def _rl_search_commands(env_kwargs: str | None = None) -> tuple[tuple[str, ...],
 def _rl_tuned_command(env_kwargs: str | None = None) -> tuple[str, ...]:
     """The ladder of default against tuned PPO/SAC/TD3 at 1,000 and 5,000 trials, 5 seeds."""
     extra = () if env_kwargs is None else ("--env-kwargs", env_kwargs)
-    return ("ladder", "--preset", "digital", *extra, "--methods", "ppo", "ppo-tuned", "sac",
+    return ("ladder", "--env", DIGITAL_ENV_ID, *extra, "--methods", "ppo", "ppo-tuned", "sac",
             "sac-tuned", "td3", "td3-tuned", "--budgets", "1000", "5000", "--seeds", "5",
             "--seeds-large", "5", "--out", "{out}")  # fmt: skip
 
@@ -96,8 +97,8 @@ PARTS: dict[str, Part] = {
         (
             (
                 "ladder",
-                "--preset",
-                "digital",
+                "--env",
+                DIGITAL_ENV_ID,
                 "--executor",
                 "process",
                 "--workers",
@@ -111,7 +112,7 @@ PARTS: dict[str, Part] = {
     ),
     "ladder-v0": Part(
         "ladder_v0",
-        (("ladder", "--executor", "process", "--workers", "2", "--out", "{out}"),),
+        (("ladder", "--env", ENV_ID, "--executor", "process", "--workers", "2", "--out", "{out}"),),
         "ladder.json",
         f"budget ladder on TT3000ILC-v0: {_LADDER_NOTE}",
     ),
@@ -150,6 +151,8 @@ PARTS: dict[str, Part] = {
         (
             (
                 "headroom",
+                "--env",
+                DIGITAL_ENV_ID,
                 "--meta-methods",
                 "ppo",
                 "ppo-tuned",

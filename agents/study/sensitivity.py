@@ -11,8 +11,9 @@ each seed draws its own encoder offset) at:
 
 It writes ``sensitivity.json`` and ``sensitivity.md`` (mean return, its standard error
 over seeds, and the change from the given gains in units of that standard error).
-``--env-kwargs`` scores a variant of the env (e.g. ``'{"velocity": "ideal"}'``, the
-digital task with a tachometer); the files record it.
+``--env ID`` picks the env (default ``TT3000DigitalILC-v0``, the benchmark),
+``--preset`` and ``--env-kwargs`` a variant of it (e.g. ``'{"velocity": "ideal"}'``, the
+digital task with a tachometer); the files record both.
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from agents.study.jobstore import atomic_write_text
+from agents.study.options import add_env_arguments, env_kwargs_from_args
 from agents.tuners.budget import make_vec, replay
-from agents.tuners.protocol import EnvConfig, task_constants
+from agents.tuners.protocol import ENV_ID, EnvConfig, task_constants
 from ilc_gym.common.cli import Parser
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 
@@ -125,48 +127,25 @@ def _markdown(
     return "\n".join(lines) + "\n"
 
 
-def _env_kwargs(p: Parser, env_id: str, text: str) -> dict[str, Any]:
-    """``--env-kwargs`` parsed and checked by building the env once (errors name it)."""
-    from agents.tuners.presets import check_env_kwargs, resolve_env_kwargs
-
-    try:
-        extra = json.loads(text)
-    except json.JSONDecodeError as exc:
-        p.error(f"--env-kwargs: not valid JSON ({exc})")
-    if not isinstance(extra, dict):
-        p.error(f"--env-kwargs: must be a JSON object, got {type(extra).__name__}")
-    if "env_id" in extra:
-        p.error("--env-kwargs: give the env with --env-id, not as a kwarg")
-    try:
-        resolve_env_kwargs(None, {"env_id": env_id, **extra})
-        check_env_kwargs({"env_id": env_id, **extra})
-    except (ValueError, TypeError) as exc:
-        p.error(f"--env-kwargs: {exc}")
-    return extra
-
-
 def main(argv: list[str] | None = None) -> int:
     p = Parser(
         prog="ilc-gym sensitivity",
         description="Return at given gains, each gain scaled by 1/4 .. 4, the corner and the "
         "paper's gains, on the env (one episode per seed).",
     )
-    p.add_argument("--env-id", default="TT3000DigitalILC-v0", help="registered env id")
     p.add_argument("--gains", type=float, nargs=4, required=True, metavar=("KP", "KV", "LP", "LV"))
     p.add_argument("--seeds", type=int, default=16, help="episodes (seeds 0 .. N-1)")
-    p.add_argument(
-        "--env-kwargs", default="{}",
-        help='JSON object of env kwargs, e.g. \'{"velocity": "ideal"}\' (the env is --env-id)',
-    )  # fmt: skip
+    add_env_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     a = p.parse_args(argv)
     if a.seeds < 2:
         p.error("--seeds must be >= 2 (a standard error needs two episodes)")
-    env_kwargs = _env_kwargs(p, a.env_id, a.env_kwargs)
-    rows = sensitivity_table(a.env_id, tuple(a.gains), list(range(a.seeds)), env_kwargs)
+    env_kwargs = env_kwargs_from_args(p, a)
+    env_id = env_kwargs.pop("env_id", ENV_ID)  # the files record the env and its kwargs apart
+    rows = sensitivity_table(env_id, tuple(a.gains), list(range(a.seeds)), env_kwargs)
     a.out.mkdir(parents=True, exist_ok=True)
-    payload = {"env_id": a.env_id, "env_kwargs": env_kwargs, "seeds": a.seeds, "rows": rows}
-    md = _markdown(rows, a.env_id, a.seeds, env_kwargs)
+    payload = {"env_id": env_id, "env_kwargs": env_kwargs, "seeds": a.seeds, "rows": rows}
+    md = _markdown(rows, env_id, a.seeds, env_kwargs)
     # each file appears whole or not at all (temp file + rename)
     atomic_write_text(a.out / "sensitivity.json", json.dumps(payload, indent=1) + "\n")
     atomic_write_text(a.out / "sensitivity.md", md)

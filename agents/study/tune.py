@@ -1,7 +1,9 @@
-"""``ilc-gym tune``: run one tuning policy on TT3000ILC-v0 (or a variant) and write its result.
+"""``ilc-gym tune``: run one tuning policy on a task and write its result.
 
-Variants: ``--preset NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON``
-(applied on top); ``"env_id"`` in them selects another registered env.
+The task is ``--env ID`` (default ``TT3000DigitalILC-v0``, the benchmark;
+``TT3000ILC-v0`` is the idealized continuous-time task), a variant of it ``--preset
+NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON`` (applied on top).
+Rerunning the same command into the same ``--out`` resumes it.
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ import json
 from typing import Any
 
 from agents.tuners.protocol import ENV_ID, EnvConfig
+from ilc_gym.envs.registration import ilc_env_ids
 
 __all__ = ["PRESETS", "check_env_kwargs", "resolve_env_kwargs"]
 
@@ -82,15 +83,6 @@ def resolve_env_kwargs(
         )
     EnvConfig.from_env_kwargs(kw)  # unknown keys raise here, before any run
     return kw
-
-
-def ilc_env_ids() -> list[str]:
-    """The env ids ilc_gym registers (entry point in ilc_gym)."""
-    import gymnasium as gym
-
-    import ilc_gym  # noqa: F401  (registers them)
-
-    return sorted(k for k, s in gym.registry.items() if str(s.entry_point).startswith("ilc_gym"))
 
 
 def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:

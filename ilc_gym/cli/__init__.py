@@ -10,14 +10,14 @@ import argparse
 import importlib
 import sys
 
-from ilc_gym.common.cli import guarded
+from ilc_gym.common.cli import Parser, guarded
 
 #: subcommand -> (module with main(argv), one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("ilc_gym.cli.run", "one learning run at given gains; prints the e_l^max table"),
     "bench": ("ilc_gym.bench.cli", "measure kernel / reference / env throughput"),
     "reproduce": ("ilc_gym.reproduce.paper", "regenerate the paper's figures and comparison table"),
-    "tune": ("agents.study.tune", "run one tuning policy on TT3000ILC-v0"),
+    "tune": ("agents.study.tune", "run one tuning policy on a task (default: the benchmark)"),
     "compare": ("agents.study.compare", "compare every tuning policy on equal trial budgets"),
     "sensitivity": ("agents.study.sensitivity", "return around given gains: each gain x 1/4 .. 4"),
     "ladder": (
@@ -42,9 +42,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym``."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="ilc-gym",
-        description="Benchmark for tuning PD-P nonlinear iterative learning control (TT3000).",
+        description="Benchmark for tuning PD-P nonlinear iterative learning control (TT3000). "
+        "The commands that run a task (run, tune, compare, sensitivity, ladder, headroom, "
+        "rl-search) take --env ID: the default is the benchmark, TT3000DigitalILC-v0 (the "
+        "sampled-data task); TT3000ILC-v0 is the idealized continuous-time one.",
     )
     parser.add_argument("command", choices=sorted(COMMANDS), help="subcommand")
     parser.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the subcommand")

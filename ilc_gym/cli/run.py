@@ -1,58 +1,74 @@
-"""``ilc-gym run``: one PD-P NILC learning run; prints the e_l^max table."""
+"""``ilc-gym run``: one PD-P NILC learning run on an env's task; prints the e_l^max table."""
 
 from __future__ import annotations
 
 import json
 
+import gymnasium as gym
+
+from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError, writable_file
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 from ilc_gym.physics.model import FRICTION_MODELS
-from ilc_gym.sim.run import run_ilc
-from ilc_gym.sim.simulator import (
-    DEFAULT_FRICTION,
-    DEFAULT_FRICTION_EPS,
-    DEFAULT_N_SAMPLES,
-    OPERATOR_POINTS,
-)
+from ilc_gym.sim.simulator import OPERATOR_POINTS, ILCSimulator
 
-__all__ = ["main"]
+__all__ = ["env_simulator", "main"]
 
-#: run_ilc's parameter names -> the options that set them
+#: the env kwargs (and the run's parameters) -> the options that set them
 _OPTIONS = {"n_trials": "--trials", "n_samples": "--n-samples", "friction_eps": "--friction-eps",
-            "gains": "--gains"}  # fmt: skip
+            "friction": "--friction", "operator": "--operator", "gains": "--gains"}  # fmt: skip
+
+
+def env_simulator(env_id: str, **env_kwargs: object) -> ILCSimulator:
+    """The simulator of ``env_id``'s task (its registered kwargs under ``env_kwargs``),
+    built by the env itself, so that it is the task the env runs."""
+    env = gym.make(env_id, disable_env_checker=True, **env_kwargs)
+    try:
+        return env.unwrapped.core.sim
+    finally:
+        env.close()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the process exit code."""
     parser = Parser(
         prog="ilc-gym run",
-        description="Simulate one learning run of the TT3000 PD-P NILC (paper eq. 10) and "
-        "print e_l^max for every trial.",
+        description="Simulate one learning run of the PD-P NILC on an env's task (paper eq. "
+        "10 on TT3000ILC-v0; the sampled-data controller on TT3000DigitalILC-v0) and print "
+        "e_l^max for every trial.",
     )
+    add_env_option(parser)
     parser.add_argument(
         "--gains", type=float, nargs=4, default=list(PAPER_GAINS),
         metavar=GAIN_NAMES, help="Kp Kv Lp Lv (default: the paper's 1 8 2 8)",
     )  # fmt: skip
     parser.add_argument("--trials", type=int, default=40, help="number of trials (default 40)")
-    parser.add_argument("--friction", choices=FRICTION_MODELS, default=DEFAULT_FRICTION)
-    parser.add_argument("--friction-eps", type=float, default=DEFAULT_FRICTION_EPS)
-    parser.add_argument("--n-samples", type=int, default=DEFAULT_N_SAMPLES)
-    parser.add_argument("--operator", choices=OPERATOR_POINTS, default="previous")
+    for option, kw in (
+        ("--friction", {"choices": FRICTION_MODELS, "help": "Coulomb model (default: the env's)"}),
+        ("--friction-eps", {"type": float, "help": "[rad/s] width of the tanh model"}),
+        ("--n-samples", {"type": int, "help": "grid points (continuous tasks only)"}),
+        ("--operator", {"choices": OPERATOR_POINTS, "help": "where L = A_hat(q) is evaluated "
+                        "(continuous tasks only)"}),
+    ):  # fmt: skip
+        parser.add_argument(option, default=None, **kw)  # None: the env's own setting
     parser.add_argument("--json", default=None, help="also write the result to this file")
     ns = parser.parse_args(argv)
     if ns.json is not None:
         writable_file(ns.json, "--json")  # before the computation, so nothing is lost
+    given = {"friction": ns.friction, "friction_eps": ns.friction_eps,
+             "n_samples": ns.n_samples, "operator": ns.operator}  # fmt: skip
     try:
-        res = run_ilc(
-            ns.gains, ns.trials, friction=ns.friction, friction_eps=ns.friction_eps,
-            n_samples=ns.n_samples, operator=ns.operator,
-        )  # fmt: skip
+        sim = env_simulator(ns.env, **{k: v for k, v in given.items() if v is not None})
+        # from u_0 = 0, no noise; on the digital task the encoders sit at zero offset
+        # (an env episode draws one within a count)
+        res = sim.run(ns.gains, ns.trials)
     except ValueError as exc:
         msg = str(exc)
         name = msg.split(":")[0].split(" ")[0]
         raise UsageError(_OPTIONS.get(name, "--gains"), msg) from None
     gains = ", ".join(f"{n}={g:g}" for n, g in zip(GAIN_NAMES, ns.gains, strict=True))
-    print(f"PD-P NILC on TT3000, {gains}, friction={ns.friction}, n_samples={ns.n_samples}")
+    friction = f"friction={sim.plant.friction}"
+    print(f"PD-P NILC on {ns.env}, {gains}, {friction}, n_samples={sim.n_samples}")
     print(f"{'l':>4}  {'e_l^max [rad]':>14}  {'joint 1':>11}  {'joint 2':>11}")
     for ell in range(res.n_trials):
         j1, j2 = res.e_max_joint[ell]
@@ -65,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     if ns.json:
         with open(ns.json, "w") as fh:
             json.dump(
-                {"gains": ns.gains, "e_max": res.e_max.tolist(), "diverged": res.diverged}, fh
-            )
+                {"env": ns.env, "gains": ns.gains, "e_max": res.e_max.tolist(),
+                 "diverged": res.diverged}, fh,
+            )  # fmt: skip
     return 0

@@ -4,7 +4,8 @@ A user error ends with exactly one line on stderr, ``ilc-gym <cmd>: error: <opti
 <what is wrong and the fix>``, and exit status 2; no traceback unless ``--debug``.
 
 - :class:`Parser` is an ``argparse.ArgumentParser`` whose errors are that one line
-  (argparse's own print the usage first).
+  (argparse's own print the usage first) and whose ``--help`` is plain text: the
+  module docstrings it shows lose their reStructuredText markup (:func:`plain_text`).
 - :class:`UsageError` carries the option it is about; subcommands raise it for
   anything they detect before computing (bad values, unwritable paths, ...).
 - :func:`guarded` runs a subcommand's body and turns what escapes into that line:
@@ -17,12 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["Parser", "UsageError", "guarded", "writable_dir", "writable_file"]
+__all__ = ["Parser", "UsageError", "guarded", "plain_text", "writable_dir", "writable_file"]
 
 #: ``--debug`` anywhere in the arguments, or ILC_GYM_DEBUG=1: show tracebacks.
 DEBUG_FLAG = "--debug"
@@ -36,11 +38,37 @@ class UsageError(ValueError):
         self.option = option
 
 
+#: :role:`target` or :role:`~pkg.mod.name` (Sphinx cross-references)
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`<]*?)(?:\s*<[^`>]*>)?`")
+#: **strong** and *emphasis*, only where the stars hug a word (not "B * horizon")
+_STRONG = re.compile(r"(?<![\w*])\*\*(\S(?:[^*\n]*\S)?)\*\*(?![\w*])")
+_EMPHASIS = re.compile(r"(?<![\w*])\*(\S(?:[^*\n]*\S)?)\*(?![\w*])")
+
+
+def plain_text(text: str) -> str:
+    """``text`` without the reStructuredText of the docstrings, for a terminal.
+
+    ``:mod:`a.b``` -> ``a.b``, ``:func:`~a.b.c``` -> ``c``, double backquotes and
+    ``**``/``*`` emphasis dropped; everything else (line breaks too) unchanged.
+    """
+
+    def role(m: re.Match[str]) -> str:
+        target = m.group(2).strip()
+        return target.rpartition(".")[2] if m.group(1) else target
+
+    text = _ROLE.sub(role, text).replace("``", "")
+    return _EMPHASIS.sub(r"\1", _STRONG.sub(r"\1", text))
+
+
 class Parser(argparse.ArgumentParser):
-    """``ArgumentParser`` whose error is one line on stderr and exit status 2."""
+    """``ArgumentParser`` whose error is one line on stderr and exit status 2, and whose
+    help is plain text (:func:`plain_text`)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+    def format_help(self) -> str:
+        return plain_text(super().format_help())
 
 
 def _probe_folder(folder: Path, option: str, what: Path) -> None:

@@ -11,7 +11,7 @@ import gymnasium as _gym
 from ilc_gym.envs.core import DEFAULT_BUDGET
 from ilc_gym.envs.digital_env import DIGITAL_ENV_DEFAULTS
 
-__all__ = ["DIGITAL_ENV_ID", "ENV_ID", "ENV_IDS", "VERTICAL_ENV_ID"]
+__all__ = ["DIGITAL_ENV_ID", "ENV_ID", "ENV_IDS", "VERTICAL_ENV_ID", "ilc_env_ids"]
 
 ENV_ID = "TT3000ILC-v0"
 #: The vertical 2-link arm with gravity (textbook parameters, see ilc_gym.physics.params),
@@ -46,3 +46,9 @@ for _id, _kwargs in _ENV_KWARGS.items():
             max_episode_steps=None,
             kwargs=_kwargs,
         )
+
+
+def ilc_env_ids() -> list[str]:
+    """Every registered env id whose entry point is an ilc_gym env (these and any
+    variant registered on their classes), sorted."""
+    return sorted(k for k, s in _gym.registry.items() if str(s.entry_point).startswith("ilc_gym"))
