@@ -1,4 +1,4 @@
-"""Compare every tuning policy on TT3000ILC-v0 (thin wrapper of ``ilc-gym compare``).
+"""Compare every tuning policy on a task (thin wrapper of ``ilc-gym compare``; its --env).
 
 python experiments/compare_tuners.py --quick --out runs/compare_quick
 """

@@ -27,6 +27,17 @@ compilation of the same body with noise and limits switched off as constants
 (``_trial_nominal``), so those options cost nothing when unused; its results are
 those of the general compilation bit for bit (tests/test_kernel_paths.py).
 ``ilc-gym bench`` compares the kernel with a minimal scalar RK4 probe of the trial.
+
+Compile time. numba inlines (``inline="always"``) only the trial body into its two
+compilations and the closed-loop acceleration :func:`_accel` into the body's four RK4
+stages, where LLVM would not inline it and the calls cost a third of the speed. The
+small helpers (:mod:`ilc_gym.sim.kernel_parts`) are ordinary ``@njit`` functions that LLVM
+inlines once linked: numba-level inlining of every helper into every stage made
+numba re-type the whole expanded body in each specialisation, and a cold first call
+took over ten minutes. The choice between the nominal and the general compilation is
+made in Python (:func:`nominal`) and every entry point (``trial``, ``run_single``,
+``run_batch``, ``trial_batch``) has one compilation per path, so a user of the nominal
+setting compiles only that path (``experiments/bench_cold_start.py`` times it).
 """
 
 from __future__ import annotations
@@ -34,43 +45,41 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import njit, prange
+
+from ilc_gym.sim import compile_notice
+from ilc_gym.sim.kernel_parts import (
+    STATUS_DIVERGED,
+    STATUS_OK,
+    _diverged,
+    _fetch_add,
+    _scalars,
+    _shapes,
+    _terms,
+)
 
 __all__ = ["NOMINAL_EXT", "N_STATS", "run_batch", "run_single", "trial", "trial_batch"]
+
+compile_notice.install()  # one line on stderr when a kernel compiles (a cache miss)
 
 N_STATS = 7
 #: ``ext`` vector of the nominal paper setting: no torque or joint limits, no load.
 NOMINAL_EXT = np.array([np.inf, np.inf, -np.inf, -np.inf, np.inf, np.inf, 0.0, 0.0])
-STATUS_OK = 0
-STATUS_DIVERGED = 1
 
 
-@njit(cache=True, inline="always")
-def _scalars(p):
-    """A parameter vector (12,) as a tuple of floats.
-
-    The trial loop works on scalars only: every array view created inside it (a row
-    of ``traj``, of ``noise``, a vector passed to a helper) costs two atomic
-    reference-count updates, about as much as the arithmetic of an RK4 stage.
-    """
-    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
-
-
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _desired(traj, j):
     """Desired (q1, q2, dq1, dq2, ddq1, ddq2) at half-grid index ``j`` (j = 2 k: t_k)."""
     return traj[j, 0, 0], traj[j, 0, 1], traj[j, 1, 0], traj[j, 1, 1], traj[j, 2, 0], traj[j, 2, 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _noise_at(noise, k):
     """Measurement noise on (q1, q2, dq1, dq2) at grid point k."""
     return noise[k, 0], noise[k, 1], noise[k, 2], noise[k, 3]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _noise_mid(noise, k):
     """Noise at t_k + h/2, interpolated linearly between grid points k and k + 1."""
     return (
@@ -79,57 +88,6 @@ def _noise_mid(noise, k):
         0.5 * (noise[k, 2] + noise[k + 1, 2]),
         0.5 * (noise[k, 3] + noise[k + 1, 3]),
     )
-
-
-@njit(cache=True, inline="always")
-def _shape(x: float, code: float, eps: float) -> float:
-    """Coulomb shape: sign(x) with sign(0) = 0 (eq. 7), or its smoothing tanh(x / eps)."""
-    if code == 0.0:
-        if x > 0.0:
-            return 1.0
-        if x < 0.0:
-            return -1.0
-        return 0.0
-    # Exact shortcut: tanh(r) rounds to +-1.0 for |r| >= 19.1 (1 - tanh(r) < 2^-54, half
-    # an ulp below 1; glibc returns +-1 from |r| >= 22 without computing, below that it
-    # takes expm1). |x| >= 20 eps implies |fl(x / eps)| >= 19.5 (>= 19.99 unless eps is
-    # subnormal), so the division and the libm call are skipped with the same result
-    # bit for bit (tests/test_digital_bits.py checks libm's tanh on [19.5, 22]).
-    # ``0 < eps < inf`` keeps the shortcut off for widths where it would not hold.
-    if 0.0 < eps < math.inf:
-        thr = 20.0 * eps
-        if x >= thr:
-            return 1.0
-        if x <= -thr:
-            return -1.0
-    return math.tanh(x / eps)
-
-
-@njit(cache=True, inline="always")
-def _shapes(p, q1, q2, v1, v2):
-    """Both joints' Coulomb shapes, of the velocity (eq. 7) or of the position (eq. 10)."""
-    if p[11] == 0.0:
-        return _shape(v1, p[9], p[10]), _shape(v2, p[9], p[10])
-    return _shape(q1, p[9], p[10]), _shape(q2, p[9], p[10])  # f(q1, q2, fc1, fc2)
-
-
-@njit(cache=True, inline="always")
-def _terms(p, q1, q2, v1, v2, c2, s2, sh1, sh2):
-    """Eq. (8) inertia entries and the bias n = b + D dq + g + f of eq. (7).
-
-    ``sh1``, ``sh2`` are the Coulomb shapes from :func:`_shapes` (f_ci = f_ci * shape).
-    """
-    beta = p[1]
-    chi = p[2]
-    a11 = p[0] + 2.0 * beta * c2
-    a12 = chi + beta * c2
-    n1 = -beta * s2 * (2.0 * v1 * v2 + v2 * v2) + p[3] * v1 + p[5] * sh1
-    n2 = beta * v1 * v1 * s2 + p[4] * v2 + p[6] * sh2
-    if p[7] != 0.0 or p[8] != 0.0:
-        c12 = math.cos(q1 + q2)
-        n1 += p[7] * math.cos(q1) + p[8] * c12
-        n2 += p[8] * c12
-    return a11, a12, chi, n1, n2
 
 
 @njit(cache=True, inline="always")
@@ -176,14 +134,6 @@ def _accel(pt, pe, ext, q1, q2, v1, v2, nz, noisy, d, u1, u2, w1, w2, kp, kv, sh
     # eq. (6) solved for ddq: A ddq = u - n (+ load torque)
     det = a11 * a22 - a12 * a12
     return (a22 * f1 - a12 * f2) / det, (a11 * f2 - a12 * f1) / det, h11, h12, h22, ur1, ur2
-
-
-@njit(cache=True, inline="always")
-def _diverged(stats, bound):
-    for i in range(4):
-        stats[i] = bound
-    for i in range(4, stats.shape[0]):
-        stats[i] = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -340,17 +290,32 @@ def _trial_general(
     )  # fmt: skip
 
 
-@njit(cache=True)
-def _unlimited(ext):
-    """True if ``ext`` sets no torque and no joint limit (the load is free)."""
-    inf = math.inf
-    return (
-        ext[0] == inf and ext[1] == inf and ext[2] == -inf and ext[3] == -inf
-        and ext[4] == inf and ext[5] == inf
-    )  # fmt: skip
+def nominal(ext: np.ndarray, noise: np.ndarray) -> bool:
+    """True if ``ext`` (8,) or (B, 8) sets no torque and no joint limit and ``noise`` is
+    empty (its second-to-last axis has length 0): the nominal compilation then applies.
+
+    The choice is made here, in Python, so that a user of the nominal setting (the
+    paper's task, ``run_ilc``) compiles only the nominal kernel, and the reverse.
+    """
+    if noise.shape[-2] != 0:
+        return False
+    if ext.ndim == 1:  # one run (an env step): plain floats are the fastest test
+        e = ext.tolist()
+        inf = math.inf
+        return (
+            e[0] == inf
+            and e[1] == inf
+            and e[2] == -inf
+            and e[3] == -inf
+            and (e[4] == inf and e[5] == inf)
+        )
+    return bool(np.isposinf(ext[:, _UPPER]).all() and np.isneginf(ext[:, _LOWER]).all())
 
 
-@njit(cache=True)
+_UPPER = [0, 1, 4, 5]  # U^max (2), Q^max (2): +inf when off
+_LOWER = [2, 3]  # Q^min (2): -inf when off
+
+
 def trial(
     pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
     q_out, u_next, w_next, stats,
@@ -389,18 +354,56 @@ def trial(
     Without noise and limits this runs a specialised compilation in which those
     options cost nothing; its results are bit for bit those of the general one.
     """
-    if noise.shape[0] == 0 and _unlimited(ext):
-        return _trial_nominal(
-            pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
-            q_out, u_next, w_next, stats,
-        )  # fmt: skip
-    return _trial_general(
+    fn = _trial_nominal if nominal(ext, noise) else _trial_general
+    return fn(
         pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
         q_out, u_next, w_next, stats,
     )  # fmt: skip
 
 
-@njit(cache=True)
+def _make_run_single(nominal_path: bool):
+    """:func:`run_single` compiled on one path: ``nominal_path`` is a compile-time
+    constant, so the other trial compilation is never typed or compiled."""
+
+    @njit(cache=True)
+    def run_single_path(
+        pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist
+    ):  # fmt: skip
+        n = u0.shape[0]
+        n_trials = schedule.shape[0]
+        m = q_hist.shape[0]
+        u = u0.copy()
+        w = np.zeros((n, 2))
+        u_nx = np.empty((n, 2))
+        w_nx = np.empty((n, 2))
+        no_noise = np.zeros((0, 4))
+        for ell in range(n_trials):
+            row = min(ell, m - 1)
+            if nominal_path:
+                status = _trial_nominal(
+                    pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
+                    no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
+                )  # fmt: skip
+            else:
+                status = _trial_general(
+                    pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
+                    no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
+                )  # fmt: skip
+            if status != STATUS_OK:
+                for j in range(ell, n_trials):
+                    _diverged(e_out[j], bound)
+                return ell
+            u, u_nx = u_nx, u
+            w, w_nx = w_nx, w
+        return -1
+
+    return run_single_path
+
+
+_run_single_nominal = _make_run_single(True)
+_run_single_general = _make_run_single(False)
+
+
 def run_single(
     pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist
 ):  # fmt: skip
@@ -414,63 +417,46 @@ def run_single(
 
     Returns the index of the diverged trial, or -1.
     """
-    n = u0.shape[0]
-    n_trials = schedule.shape[0]
-    m = q_hist.shape[0]
-    u = u0.copy()
-    w = np.zeros((n, 2))
-    u_nx = np.empty((n, 2))
-    w_nx = np.empty((n, 2))
-    no_noise = np.zeros((0, 4))
-    for ell in range(n_trials):
-        row = min(ell, m - 1)
-        status = trial(
-            pt, pe, traj, h, x0, u, w, schedule[ell], current_operator, bound, ext,
-            no_noise, q_hist[row], u_nx, w_nx, e_out[ell],
-        )  # fmt: skip
-        if status != STATUS_OK:
-            for j in range(ell, n_trials):
-                _diverged(e_out[j], bound)
-            return ell
-        u, u_nx = u_nx, u
-        w, w_nx = w_nx, w
-    return -1
+    fn = _run_single_nominal if nominal(ext, _NO_NOISE) else _run_single_general
+    return fn(pt, pe, traj, h, x0, u0, schedule, current_operator, bound, ext, e_out, q_hist)
 
 
-@intrinsic
-def _fetch_add(typingctx, counter):
-    """Atomically ``old = counter[0]; counter[0] += 1``; returns ``old`` (int64).
-
-    The work queue of the batched kernels. numba splits a ``prange`` into one block of
-    iterations per thread in advance, so with B equal runs the batch takes as long as
-    the slower thread's half; on a shared VM one vCPU often runs 20-50 % slower than
-    the other for seconds at a time. Instead, each iteration claims runs from the
-    queue until it is empty: a thread's first iteration drains it, side by side with
-    the other threads, and its remaining iterations find it empty at once. A slower
-    thread then takes fewer runs instead of holding up the batch.
-    ``monotonic`` ordering suffices: the counter only hands out indices, and the
-    results are published by the parallel region's closing barrier.
-
-    numba does not know that this call writes ``counter``, so it may move a plain read
-    of the counter across the ``prange`` loop. The counter is therefore allocated by
-    a (serial) caller and passed in, and nothing in the parallel function reads it
-    other than through this call.
-    """
-    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
-        return None
-
-    def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        zero = context.get_constant(types.intp, 0)
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [zero])
-        one = context.get_constant(types.int64, 1)
-        return builder.atomic_rmw("add", ptr, one, "monotonic")
-
-    return types.int64(counter), codegen
+_NO_NOISE = np.zeros((0, 4))
 
 
-@njit(cache=True)
+def _make_run_batch(nominal_path: bool):
+    """The parallel body of :func:`run_batch` on one path (see :func:`_make_run_single`)."""
+
+    @njit(cache=True, parallel=True)
+    def run_batch_path(
+        pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out,
+        diverged_at, claimed,
+    ):  # fmt: skip
+        nb = schedules.shape[0]
+        n = u0.shape[0]
+        for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
+            b = _fetch_add(claimed)
+            while b < nb:
+                q_hist = np.empty((1, n, 4))
+                if nominal_path:
+                    diverged_at[b] = _run_single_nominal(
+                        pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator,
+                        bound, ext, e_out[b], q_hist,
+                    )  # fmt: skip
+                else:
+                    diverged_at[b] = _run_single_general(
+                        pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator,
+                        bound, ext, e_out[b], q_hist,
+                    )  # fmt: skip
+                b = _fetch_add(claimed)
+
+    return run_batch_path
+
+
+_run_batch_nominal = _make_run_batch(True)
+_run_batch_general = _make_run_batch(False)
+
+
 def run_batch(
     pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at
 ):  # fmt: skip
@@ -480,31 +466,44 @@ def run_batch(
     ``e_out`` is (B, n_trials, N_STATS) and ``diverged_at`` (B,) int64. The runs are
     handed out one at a time to the worker threads (:func:`_fetch_add`).
     """
-    _run_batch(
+    fn = _run_batch_nominal if nominal(ext, _NO_NOISE) else _run_batch_general
+    fn(
         pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out,
         diverged_at, np.zeros(1, np.int64),
     )  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
-def _run_batch(
-    pt, pe, traj, h, x0, u0, schedules, current_operator, bound, ext, e_out, diverged_at,
-    claimed,
-):  # fmt: skip
-    nb = schedules.shape[0]
-    n = u0.shape[0]
-    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
-        b = _fetch_add(claimed)
-        while b < nb:
-            q_hist = np.empty((1, n, 4))
-            diverged_at[b] = run_single(
-                pt[b], pe[b], traj, h, x0, u0, schedules[b], current_operator, bound, ext,
-                e_out[b], q_hist,
-            )  # fmt: skip
+def _make_trial_batch(nominal_path: bool):
+    """The parallel body of :func:`trial_batch` on one path (see :func:`_make_run_single`)."""
+
+    @njit(cache=True, parallel=True)
+    def trial_batch_path(
+        pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
+        q_out, u_next, w_next, stats, status, claimed,
+    ):  # fmt: skip
+        nb = gains.shape[0]
+        for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
             b = _fetch_add(claimed)
+            while b < nb:
+                if nominal_path:
+                    status[b] = _trial_nominal(
+                        pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
+                        bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
+                    )  # fmt: skip
+                else:
+                    status[b] = _trial_general(
+                        pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
+                        bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
+                    )  # fmt: skip
+                b = _fetch_add(claimed)
+
+    return trial_batch_path
 
 
-@njit(cache=True)
+_trial_batch_nominal = _make_trial_batch(True)
+_trial_batch_general = _make_trial_batch(False)
+
+
 def trial_batch(
     pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
     q_out, u_next, w_next, stats, status,
@@ -514,25 +513,11 @@ def trial_batch(
     ``x0`` is (B, 4) and ``ext`` (B, 8) so that runs may start from different initial
     states and carry different loads; ``noise`` is (B, n, 4) or (B, 0, 4) for none.
     The runs are handed out one at a time to the worker threads (:func:`_fetch_add`);
-    which thread runs which run changes no result.
+    which thread runs which run changes no result. The batch runs the nominal
+    compilation if no run has noise or limits, else the general one (the same bits).
     """
-    _trial_batch(
+    fn = _trial_batch_nominal if nominal(ext, noise) else _trial_batch_general
+    fn(
         pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
         q_out, u_next, w_next, stats, status, np.zeros(1, np.int64),
     )  # fmt: skip
-
-
-@njit(cache=True, parallel=True)
-def _trial_batch(
-    pt, pe, traj, h, x0, u, w, gains, current_operator, bound, ext, noise,
-    q_out, u_next, w_next, stats, status, claimed,
-):  # fmt: skip
-    nb = gains.shape[0]
-    for _ in prange(nb):  # each thread's first iteration drains the queue (_fetch_add)
-        b = _fetch_add(claimed)
-        while b < nb:
-            status[b] = trial(
-                pt[b], pe[b], traj, h, x0[b], u[b], w[b], gains[b], current_operator,
-                bound, ext[b], noise[b], q_out[b], u_next[b], w_next[b], stats[b],
-            )  # fmt: skip
-            b = _fetch_add(claimed)
