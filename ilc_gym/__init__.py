@@ -7,7 +7,7 @@ from ilc_gym.physics.trajectory import DesiredTrajectory, paper_trajectory
 from ilc_gym.sim.digital import DigitalSimulator
 from ilc_gym.sim.learning_run import LearningRun
 from ilc_gym.sim.run import run_ilc
-from ilc_gym.sim.simulator import ILCResult, ILCSimulator
+from ilc_gym.sim.simulator import BatchResult, ILCResult, ILCSimulator, TrialResult
 
 __version__ = "0.2.0"
 
@@ -17,6 +17,7 @@ __all__ = [
     "TT3000_ESTIMATED",
     "TT3000_STANDARD",
     "ArmParams",
+    "BatchResult",
     "DesiredTrajectory",
     "DigitalSimulator",
     "GainSpace",
@@ -24,6 +25,7 @@ __all__ = [
     "ILCSimulator",
     "LearningRun",
     "Planar2LinkModel",
+    "TrialResult",
     "convergence_condition",
     "make_model",
     "paper_trajectory",

@@ -174,7 +174,7 @@ class OptunaTuner:
         sampler: ``"tpe"``, ``"cmaes"`` or ``"gp"``.
         storage: SQLAlchemy URL; None -> SQLite under ``out_dir`` (or in memory).
         out_dir: folder of the default SQLite file.
-        study_name: default :meth:`default_study_name` (method, seed, budget,
+        study_name: default ``default_study_name()`` (method, seed, budget,
             sampler settings and env config hash).
         n_startup_trials: random trials before TPE or the GP models the objective.
     """

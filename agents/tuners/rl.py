@@ -58,7 +58,7 @@ __all__ = [
 ]
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
-#: torch intra-op threads while tuning, per algorithm (:func:`torch_threads`). SAC and
+#: torch intra-op threads while tuning, per algorithm (``torch_threads()``). SAC and
 #: TD3 train with 1 thread: 5-10 times faster under load and, checked on the digital
 #: task (budget 1,000, seeds 0 and 1, and ``compare --quick --preset digital``), the
 #: same results to the last bit as with torch's default. PPO keeps torch's default
@@ -155,7 +155,7 @@ def torch_threads(n: int | None) -> Iterator[None]:
     """Run the block with ``torch.set_num_threads(n)`` (None: leave torch's setting),
     then restore the previous count.
 
-    Why SAC and TD3 train with 1 (:data:`DEFAULT_TORCH_THREADS`): the policies are
+    Why SAC and TD3 train with 1 (``DEFAULT_TORCH_THREADS``): the policies are
     small MLPs, where intra-op threads buy little, and torch's OpenMP workers wait for
     each other at every op. On a loaded machine (the numba kernel's threads, other
     jobs) a descheduled worker stalls every gradient step: SAC at a 1,000-trial budget
@@ -207,8 +207,8 @@ class RLTuner:
         tuned: read the hyperparameters of ``ilc-gym rl-search``
             (``agents/hyperparams/tuned/<algo>.yml``) instead of the default file; the
             tuner is then named ``<algo>-tuned``.
-        torch_threads: torch's intra-op threads while tuning (:func:`torch_threads`;
-            None: torch's own setting; "default": :data:`DEFAULT_TORCH_THREADS`).
+        torch_threads: torch's intra-op threads while tuning (``torch_threads()``;
+            None: torch's own setting; "default": ``DEFAULT_TORCH_THREADS``).
     """
 
     def __init__(
