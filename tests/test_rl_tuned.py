@@ -6,10 +6,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.cli import METHODS, make_tuner, run_tuner
-from agents.compare import ALL_METHODS, METHOD_CHOICES, TUNED_METHODS
-from agents.jobs import tuned_hyperparams_sha256
-from agents.rl import load_hyperparams
+from agents.study.compare import ALL_METHODS, METHOD_CHOICES, TUNED_METHODS
+from agents.tuners.hyperparams import tuned_hyperparams_sha256
+from agents.tuners.methods import METHODS, make_tuner, run_tuner
+from agents.tuners.rl import load_hyperparams
 
 DIGITAL = "TT3000DigitalILC-v0"
 #: a short digital task: 10-trial episodes, a tiny net (the YAML's other values stay)
@@ -67,17 +67,18 @@ def test_a_resume_refuses_tuned_runs_made_with_another_tuned_file(command, tmp_p
     --out must not be mixed into the new tables: the resume names them; --overwrite reruns."""
     import json
 
-    from agents import jobs
+    from agents.study import jobstore
     from ilc_gym.cli import main
 
     out = str(tmp_path / "o")
     sizes = (["--budgets", "20", "--seeds", "1"] if command == "ladder"
              else ["--budget", "20", "--seeds", "0"])  # fmt: skip
+    task = {k: v for k, v in ENV.items() if k != "env_id"}  # the env is --env on the CLI
     argv = [command, "--methods", "grid", "td3-tuned", *sizes, "--rl-net-arch", "16",
-            "--env-kwargs", json.dumps(ENV), "--out", out]  # fmt: skip
+            "--env", DIGITAL, "--env-kwargs", json.dumps(task), "--out", out]  # fmt: skip
     assert main(argv) == 0
     assert main(argv) == 0  # same file: a plain resume
-    monkeypatch.setattr(jobs, "tuned_hyperparams_sha256", lambda algo: "0" * 64)  # a new search
+    monkeypatch.setattr(jobstore, "tuned_hyperparams_sha256", lambda algo: "0" * 64)  # a new search
     capsys.readouterr()
     assert main(argv) == 2
     err = capsys.readouterr().err

@@ -1,0 +1,124 @@
+"""``ilc-gym tune``: run one tuning policy on a task and write its result.
+
+The task is ``--env ID`` (default ``TT3000DigitalILC-v0``, the benchmark;
+``TT3000ILC-v0`` is the idealized continuous-time task), a variant of it ``--preset
+NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON`` (applied on top).
+Rerunning the same command into the same ``--out`` resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from agents.study.jobstore import atomic_write_text, check_out_dir, prepare_out
+from agents.study.options import (
+    add_env_arguments,
+    check_budget,
+    check_storage,
+    env_kwargs_from_args,
+)
+from agents.tuners.evaluate import evaluate
+from agents.tuners.methods import METHODS, RL_METHODS, run_tuner
+from agents.tuners.protocol import TuningResult
+from ilc_gym.common.cli import Parser, UsageError, guarded
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ilc-gym tune`` (one error path: :mod:`ilc_gym.common.cli`)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return guarded("ilc-gym tune", _main, argv)
+
+
+def _main(argv: list[str]) -> int:
+    p = Parser(prog="ilc-gym tune", description=__doc__)
+    p.add_argument("--method", required=True, choices=METHODS)
+    p.add_argument("--budget", type=int, required=True, help="total ILC trials allowed")
+    p.add_argument("--seed", type=int, default=0, help="integer >= 0")
+    p.add_argument("--out", type=str, required=True,
+                   help="output folder; rerunning the same command there resumes it")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true",
+                   help="clear an --out that holds another command's results first")  # fmt: skip
+    p.add_argument("--action-mode", default="absolute", choices=("absolute", "increment"))
+    p.add_argument("--storage", default=None, help="Optuna RDB URL (default: SQLite in --out)")
+    p.add_argument(
+        "--tensorboard", type=Path, default=None, metavar="DIR",
+        help="RL methods: write TensorBoard event files to DIR/{method}__seed{seed} "
+        "(view with: tensorboard --logdir DIR)",
+    )  # fmt: skip
+    p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    add_env_arguments(p)
+    args = p.parse_args(argv)
+    if args.budget < 1:
+        raise UsageError("--budget", f"must be >= 1, got {args.budget}")
+    if args.seed < 0:
+        raise UsageError("--seed", f"must be an integer >= 0, got {args.seed}")
+    if args.storage is not None and not args.method.startswith("optuna"):
+        raise UsageError("--storage", f"only applies to the optuna methods, not {args.method}")
+    env_kwargs = env_kwargs_from_args(p, args)
+    check_budget([args.method], args.budget, env_kwargs)
+    check_storage(args.storage)
+    out = check_out_dir(args.out)
+    config = {"command": "tune", "method": args.method, "budget": args.budget,
+              "seed": args.seed, "action_mode": args.action_mode, "env_kwargs": env_kwargs,
+              "storage": args.storage}  # fmt: skip
+    resumed = prepare_out(out, config, overwrite=args.overwrite)
+    path = out / f"{_result_name(args.method, args.action_mode)}__seed{args.seed}.json"
+    if resumed and path.is_file():  # finished before: report it, compute nothing
+        res = TuningResult.load(path)
+        print(f"{path} holds this command's result (use --overwrite to recompute)",
+              file=sys.stderr)  # fmt: skip
+    else:
+        try:
+            res = run_tuner(
+                args.method, args.budget, args.seed, env_kwargs, action_mode=args.action_mode,
+                out_dir=out, storage=args.storage, tensorboard=args.tensorboard,
+            )  # fmt: skip
+        except Exception as exc:
+            # Ctrl-C can land inside Optuna's own trial bookkeeping, which then fails with
+            # another error (seen: UnboundLocalError in _run_trial) raised *during* the
+            # KeyboardInterrupt; that is still the user's interrupt
+            if not _interrupted(exc):
+                raise
+            return _interrupt_message(args, argv)
+        except KeyboardInterrupt:
+            return _interrupt_message(args, argv)
+        atomic_write_text(path, json.dumps(res.to_dict(), indent=1))  # before anything else
+    ev = evaluate(res, env_kwargs)
+    g = ev["gains"] if not res.is_schedule else ev["gains"][-1]
+    print(f"{res.method} seed {args.seed}: gains {[round(x, 4) for x in g]}"
+          f"{' (last of schedule)' if res.is_schedule else ''}, final e_max "
+          f"{ev['final_e_max']:.3e} rad, peak {ev['peak_e_max']:.3e} rad, monotone_tol "
+          f"{ev['monotone_tol']}, return {ev['episode_return']:.2f}, trials {res.trials_spent}"
+          f"/{args.budget}, wall {res.wall_time:.1f} s -> {path}")  # fmt: skip
+    return 0
+
+
+def _result_name(method: str, action_mode: str) -> str:
+    rl = method in RL_METHODS
+    return f"{method}-inc" if rl and action_mode == "increment" else method
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """True if ``exc`` was raised while a KeyboardInterrupt was being handled."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__context__
+    return False
+
+
+def _interrupt_message(args: argparse.Namespace, argv: list[str]) -> int:
+    kept = ("its Optuna study keeps every finished trial"
+            if args.method.startswith("optuna") else "nothing was kept")  # fmt: skip
+    again = shlex.join(["ilc-gym", "tune", *[a for a in argv if a != "--overwrite"]])
+    print(f"ilc-gym tune: interrupted; {kept}; resume with: {again}", file=sys.stderr)
+    return 130

@@ -1,0 +1,136 @@
+"""One evaluation function that scores every tuning result the same way, on the env.
+
+:func:`evaluate` accepts a :class:`~agents.tuners.protocol.TuningResult`, plain gains (4,), a
+gain schedule (n_trials, 4), or anything with SB3's
+``predict(obs, deterministic=True)`` (a trained model), and returns the same
+metrics for all of them. Everything runs on the env (``env_id``, default
+``TT3000ILC-v0``) through the tuners' own path, :func:`agents.tuners.budget.play`: gains and
+schedules as absolute-mode actions in the env's gain space
+(:func:`agents.tuners.budget.replay`, the function :class:`agents.tuners.budget.BudgetedEnv`
+runs), a predictor closed loop in the env's configured action mode; one episode
+reset with ``seed=eval_seed``. So the referee's ``episode_return`` for gains g at
+seed s *is* the return a tuner reports for g in an episode with reset seed s: a
+grid or Optuna result on a deterministic env reproduces exactly, and on a noisy
+env with ``eval_seed=result.extra["episode_seed"]``.
+
+Every method meets the same draws at the same ``eval_seed``. An episode that ends
+early (divergence, or a limit the env terminates on) has ``diverged`` True and its
+e_l^max read as the divergence bound from the end trial on. Evaluation is not
+charged to any tuner's budget.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from agents.tuners.budget import Episodes, make_vec, play, replay, summary
+from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
+
+__all__ = ["PolicyPredictor", "evaluate", "rollout_episodes", "rollout_policy"]
+
+
+@runtime_checkable
+class PolicyPredictor(Protocol):
+    """SB3's predictor protocol: ``predict(obs, deterministic=True) -> (action, state)``."""
+
+    def predict(self, observation: np.ndarray, *args: Any, **kwargs: Any) -> tuple: ...
+
+
+def rollout_policy(
+    policy: PolicyPredictor,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_seed: int = 0,
+    options: dict[str, Any] | None = None,
+) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """One deterministic episode of ``policy`` on the env (``reset(seed, options)``).
+
+    Returns (e_max history (horizon,), applied gain schedule (horizon, 4), the trial
+    the episode ended early on or None). After an early end the history holds the
+    divergence bound and the schedule the last applied gains.
+    """
+    ep = rollout_episodes(policy, EnvConfig.from_env_kwargs(env_kwargs), eval_seed, options)
+    return ep.e_max[0], ep.gains[0], ep.ended_at(0)
+
+
+def rollout_episodes(
+    policy: PolicyPredictor, cfg: EnvConfig, seed: int, options: dict[str, Any] | None = None
+) -> Episodes:
+    """:func:`rollout_policy` as :class:`~agents.tuners.budget.Episodes` (one episode)."""
+    _, _, bound = task_constants(cfg)
+    venv = make_vec(cfg, 1)
+    try:
+
+        def act(_ell: int, obs: np.ndarray) -> np.ndarray:
+            action, _ = policy.predict(obs, deterministic=True)
+            return np.asarray(action, dtype=np.float32).reshape(1, 4)
+
+        return play(venv, [seed], cfg.horizon, act, bound, options)
+    finally:
+        venv.close()
+
+
+def _metrics(ep: Episodes, gains: np.ndarray, floor_tol: float) -> dict[str, Any]:
+    e = ep.e_max[0]
+    s = summary(e, ep.ended_at(0), floor_tol)
+    return {
+        "e0": s["e0"],
+        "final_e_max": s["final"],
+        "peak_e_max": s["peak"],  # e^max = max_l e_l^max (section 4)
+        "monotone": s["monotone"],
+        "monotone_tol": s["monotone_tol"],
+        "diverged": s["diverged_at"] is not None,
+        "diverged_at": s["diverged_at"],
+        "episode_return": float(ep.returns[0]),
+        "n_trials": len(e),
+        "gains": np.asarray(gains, dtype=float).tolist(),
+        "e_max": e.tolist(),
+    }
+
+
+def evaluate(
+    result_or_policy: TuningResult | PolicyPredictor | np.ndarray | list | tuple,
+    env_kwargs: dict[str, Any] | None = None,
+    n_trials: int | None = None,
+    *,
+    eval_seed: int = 0,
+) -> dict[str, Any]:
+    """Score a tuning result, gains, a schedule or an SB3 model on the same metrics.
+
+    Args:
+        result_or_policy: what to score.
+        env_kwargs: env kwargs (plant, friction, reward weights, budget, ``env_id``, ...).
+        n_trials: trials of the evaluation episode (default: the env's ``budget``);
+            a schedule must have exactly this many rows.
+        eval_seed: reset seed of the evaluation episode.
+
+    Returns:
+        A dict with ``e0``, ``final_e_max``, ``peak_e_max`` (max over l), ``monotone``
+        (strict), ``monotone_tol`` (rises up to the env's monotone tolerance allowed:
+        its ``info["monotone"]`` at the end), ``diverged`` (ended early), ``diverged_at``,
+        ``episode_return`` (the sum of the env's rewards), ``n_trials``, ``gains``
+        (those given, or the schedule a predictor applied) and the ``e_max`` history.
+    """
+    kw = dict(env_kwargs or {})
+    if n_trials is not None:
+        kw["budget"] = int(n_trials)
+    obj = result_or_policy
+    if isinstance(obj, TuningResult):
+        obj = obj.gains
+    if not isinstance(obj, (np.ndarray, list, tuple)) and isinstance(obj, PolicyPredictor):
+        cfg = EnvConfig.from_env_kwargs(kw)
+        _, tol, _ = task_constants(cfg)
+        ep = rollout_episodes(obj, cfg, eval_seed, None)
+        return _metrics(ep, ep.gains[0], tol)
+    g = np.asarray(obj, dtype=np.float64)
+    if g.ndim == 2 and n_trials is None:
+        kw["budget"] = g.shape[0]
+    cfg = EnvConfig.from_env_kwargs({**kw, "action_mode": "absolute"})
+    space, tol, bound = task_constants(cfg)
+    venv = make_vec(cfg, 1)
+    try:
+        ep = replay(venv, space, g[None], [eval_seed], cfg.horizon, bound)
+    finally:
+        venv.close()
+    return _metrics(ep, g, tol)

@@ -1,0 +1,336 @@
+"""stable-baselines3 PPO, SAC and TD3 as tuners, in both action modes.
+
+Hyperparameters live in ``agents/hyperparams/<algo>.yml``, one entry per env id
+(rl-zoo style: ``n_timesteps``, ``policy``, ``n_envs``, ``policy_kwargs``, the
+algorithm's own keys, and ``noise_type``/``noise_std`` for TD3). Training runs on the
+batched vector env of ``env_id`` through :func:`agents.sb3_vec.make_sb3_vec_env`.
+The budget is env steps = ILC trials, and it counts every episode the agent runs,
+training and its own evaluation: the result's gains are the schedule the trained
+policy applies in one deterministic episode of ``horizon`` trials on the env
+(``reset(seed=eval_seed)``, :func:`agents.tuners.evaluate.rollout_policy`), so training
+gets ``budget - horizon`` steps: ``total_timesteps`` is capped there and a callback
+stops collection before a vector step would overspend it (PPO's ``n_steps`` and the
+off-policy ``learning_starts`` are shrunk so that small budgets still learn).
+``trials_spent`` = training steps + ``horizon``. Scoring the result afterwards with
+the referee (:func:`agents.tuners.evaluate.evaluate`) is not charged, as for every method.
+
+Logs: SB3's CSV logger (plus TensorBoard if installed and asked for) under
+``out_dir/logs``; the model is saved as ``out_dir/model.zip`` and loads with
+:func:`load_model`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import importlib.util
+import time
+from collections.abc import Iterator
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger, make_output_format
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import VecMonitor
+
+from agents.sb3_vec import make_sb3_vec_env
+from agents.tuners.evaluate import rollout_policy
+from agents.tuners.hyperparams import tuned_hyperparams_sha256
+from agents.tuners.protocol import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
+
+__all__ = [
+    "ACTION_MODES",
+    "ALGOS",
+    "DEFAULT_TORCH_THREADS",
+    "BudgetCallback",
+    "RLTuner",
+    "load_hyperparams",
+    "load_model",
+    "torch_threads",
+]
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
+#: torch intra-op threads while tuning, per algorithm (``torch_threads()``). SAC and
+#: TD3 train with 1 thread: 5-10 times faster under load and, checked on the digital
+#: task (budget 1,000, seeds 0 and 1, and ``compare --quick --preset digital``), the
+#: same results to the last bit as with torch's default. PPO keeps torch's default
+#: (None): with 1 thread its results differ in the last bits, and the committed PPO
+#: numbers were made with the default. The ``-tuned`` methods use 1 thread throughout,
+#: as their search did.
+DEFAULT_TORCH_THREADS: dict[str, int | None] = {"ppo": 1, "sac": 1, "td3": 1}
+ACTION_MODES = ("absolute", "increment")
+
+
+def load_hyperparams(
+    algo: str, env_id: str = ENV_ID, path: str | Path | None = None, *, tuned: bool = False
+) -> dict:
+    """The hyperparameters of ``algo`` for ``env_id`` from its YAML file.
+
+    ``path`` None reads the package's default file ``agents/hyperparams/<algo>.yml``,
+    or with ``tuned`` the file that ``ilc-gym rl-search`` wrote,
+    ``agents/hyperparams/tuned/<algo>.yml`` (only the env ids it was searched on).
+    """
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    if path is not None and tuned:
+        raise ValueError("give either path or tuned=True, not both")
+    if path is None:
+        parts = ("hyperparams", "tuned", f"{algo}.yml") if tuned else ("hyperparams", f"{algo}.yml")
+        text = resources.files("agents").joinpath(*parts).read_text()
+    else:
+        text = Path(path).read_text()
+    table = yaml.safe_load(text)
+    if env_id not in table:
+        which = "tuned " if tuned else ""
+        raise ValueError(
+            f"env_id {env_id!r} not in the {which}{algo} hyperparameters ({sorted(table)})"
+        )
+    return dict(table[env_id])
+
+
+class BudgetCallback(BaseCallback):
+    """Stops training before the next vector step would pass ``budget`` env steps, and
+    logs every finished training episode (its return and cumulative steps)."""
+
+    def __init__(self, budget: int) -> None:
+        super().__init__()
+        self.budget = int(budget)
+        self.episodes: list[dict[str, Any]] = []
+        self._ret: np.ndarray | None = None
+
+    def _on_step(self) -> bool:
+        rewards = np.asarray(self.locals["rewards"], dtype=np.float64)
+        dones = np.asarray(self.locals["dones"], dtype=bool)
+        if self._ret is None:
+            self._ret = np.zeros_like(rewards)
+        self._ret += rewards
+        for i in np.flatnonzero(dones):
+            info = self.locals["infos"][i]
+            self.episodes.append(
+                {
+                    "trials_spent": int(self.num_timesteps),
+                    "score": float(self._ret[i]),
+                    "final": float(info.get("e_max", np.nan)),
+                    "gains": np.asarray(info.get("gains", np.full(4, np.nan))).tolist(),
+                }
+            )
+            self._ret[i] = 0.0
+        return self.num_timesteps + self.training_env.num_envs <= self.budget
+
+
+def _build_kwargs(algo: str, hp: dict, n_timesteps: int, n_envs: int) -> dict:
+    """Algorithm kwargs from the YAML entry, shrunk to fit ``n_timesteps``."""
+    kw = dict(hp)
+    noise_type = kw.pop("noise_type", None)
+    noise_std = float(kw.pop("noise_std", 0.1))
+    kw.pop("normalize", None)
+    if algo == "ppo":
+        n_steps = max(2, min(int(kw.get("n_steps", 2048)), n_timesteps // n_envs))
+        kw["n_steps"] = n_steps
+        rollout = n_steps * n_envs
+        batch = max(2, min(int(kw.get("batch_size", 64)), rollout))
+        while rollout % batch:  # SB3 wants minibatches that tile the rollout
+            batch -= 1
+        kw["batch_size"] = batch
+    else:
+        kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), n_timesteps // 2)
+        kw["batch_size"] = min(int(kw.get("batch_size", 256)), max(8, n_timesteps // 2))
+    if noise_type == "normal":
+        kw["action_noise"] = NormalActionNoise(np.zeros(4), noise_std * np.ones(4))
+    elif noise_type is not None:
+        raise ValueError(f"noise_type must be 'normal' or absent, got {noise_type!r}")
+    return kw
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``torch.set_num_threads(n)`` (None: leave torch's setting),
+    then restore the previous count.
+
+    Why SAC and TD3 train with 1 (``DEFAULT_TORCH_THREADS``): the policies are
+    small MLPs, where intra-op threads buy little, and torch's OpenMP workers wait for
+    each other at every op. On a loaded machine (the numba kernel's threads, other
+    jobs) a descheduled worker stalls every gradient step: SAC at a 1,000-trial budget
+    on the digital task took 30-113 s with torch's default 2 threads against 4.5-10 s
+    with 1, on the same 2 loaded cores, with the same result to the last bit (see
+    ``experiments/results/rl_tuned_digital/README.md``).
+
+    Why PPO does too: its results depend on the thread count (PPO at 1,000 trials on the
+    digital task, seed 0, returned -13.28 with 1 thread and -14.23 with 2: its larger
+    minibatch reductions are split across threads), so with torch's default, the
+    machine's core count, the same seed would give other numbers on another machine.
+    One thread everywhere makes every RL result a function of its seed alone.
+    """
+    if n is None:
+        yield
+        return
+    # numba's OpenMP threading layer sets the OpenMP thread count, which torch shares,
+    # when it starts its pool at the first parallel kernel call: start it now, so the
+    # count set below survives the env's first step
+    numba.get_num_threads()
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def load_model(path: str | Path, algo: str) -> BaseAlgorithm:
+    """Load a saved model (``.zip``) of ``algo`` on the CPU."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    return ALGOS[algo].load(str(path), device="cpu")
+
+
+class RLTuner:
+    """An SB3 agent trained within the trial budget; result = its deterministic schedule.
+
+    Args:
+        algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
+        action_mode: the env's ``"absolute"`` or ``"increment"`` mode.
+        hyperparams: overrides of the YAML entry (e.g. ``{"policy_kwargs": {"net_arch": [16]}}``).
+        out_dir: where logs (CSV) and ``model.zip`` go (nothing is written without it).
+        tensorboard: a folder: log the training curves to TensorBoard event files in
+            ``tensorboard/{name}__seed{seed}`` (``tensorboard --logdir tensorboard``);
+            True: in ``out_dir/logs``; None/False: no TensorBoard (needs the
+            ``tensorboard`` package, in the ``rl`` extra).
+        eval_seed: reset seed of the separate evaluation env.
+        tuned: read the hyperparameters of ``ilc-gym rl-search``
+            (``agents/hyperparams/tuned/<algo>.yml``) instead of the default file; the
+            tuner is then named ``<algo>-tuned``.
+        torch_threads: torch's intra-op threads while tuning (``torch_threads()``;
+            None: torch's own setting; "default": ``DEFAULT_TORCH_THREADS``).
+    """
+
+    def __init__(
+        self,
+        algo: str = "ppo",
+        action_mode: str = "absolute",
+        *,
+        hyperparams: dict[str, Any] | None = None,
+        out_dir: str | Path | None = None,
+        tensorboard: bool | str | Path | None = None,
+        eval_seed: int = 0,
+        verbose: int = 0,
+        tuned: bool = False,
+        torch_threads: int | str | None = "default",
+    ) -> None:
+        if algo not in ALGOS:
+            raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        if tensorboard and importlib.util.find_spec("tensorboard") is None:
+            raise ValueError("tensorboard logging needs the tensorboard package (rl extra)")
+        if tensorboard is True and out_dir is None:
+            raise ValueError("tensorboard=True logs into out_dir/logs: give out_dir or a folder")
+        self.algo = algo
+        self.action_mode = action_mode
+        self.tuned = bool(tuned)
+        if torch_threads == "default":
+            torch_threads = DEFAULT_TORCH_THREADS[algo]
+        if torch_threads is not None and (
+            isinstance(torch_threads, (str, bool)) or int(torch_threads) < 1
+        ):
+            raise ValueError(
+                f'torch_threads must be >= 1, None or "default", got {torch_threads!r}'
+            )
+        self.torch_threads = torch_threads
+        base = f"{algo}-tuned" if self.tuned else algo
+        self.name = base if action_mode == "absolute" else f"{base}-inc"
+        self.overrides = dict(hyperparams or {})
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        #: True: TensorBoard next to the CSV log; a folder: one run folder in it per tune()
+        self.tensorboard = tensorboard if tensorboard is True else (
+            Path(tensorboard) if tensorboard else None
+        )  # fmt: skip
+        self.eval_seed = int(eval_seed)
+        self.verbose = int(verbose)
+        self.model: BaseAlgorithm | None = None
+
+    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+        """Train within ``budget`` env steps (training + the evaluation episode) from
+        ``seed``; the result is the trained policy's deterministic schedule."""
+        with torch_threads(self.torch_threads):
+            return self._tune(budget, seed, env_kwargs)
+
+    def _tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+        t0 = time.perf_counter()
+        env_kwargs = {**dict(env_kwargs or {}), "action_mode": self.action_mode}
+        cfg = EnvConfig.from_env_kwargs(env_kwargs)
+        # deep copy: SB3 writes into policy_kwargs (e.g. SAC adds use_sde)
+        table = load_hyperparams(self.algo, cfg.env_id, tuned=self.tuned)
+        hp = copy.deepcopy({**table, **self.overrides})
+        policy = hp.pop("policy", "MlpPolicy")
+        train_budget = int(budget) - cfg.horizon  # the evaluation episode is charged too
+        n_timesteps = min(int(hp.pop("n_timesteps")), train_budget)
+        n_envs = min(int(hp.pop("n_envs", 8)), n_timesteps)
+        if n_envs < 1:
+            raise BudgetExceeded(
+                f"{self.name}: budget {budget} allows no training step besides the "
+                f"{cfg.horizon}-trial evaluation episode"
+            )
+        kw = _build_kwargs(self.algo, hp, n_timesteps, n_envs)
+        # cfg.env_kwargs: the env id's registered defaults (e.g. the vertical arm) applied
+        # VecMonitor: episode returns in SB3's logs (rollout/ep_rew_mean); numbers unchanged
+        vec = VecMonitor(make_sb3_vec_env(n_envs, seed=seed, env_id=cfg.env_id, **cfg.env_kwargs))
+        model = ALGOS[self.algo](policy, vec, seed=seed, device="cpu", verbose=self.verbose, **kw)
+        formats = []
+        if self.out_dir is not None:
+            formats.append(make_output_format("csv", str(self.out_dir / "logs")))
+        if self.tensorboard is True:
+            formats.append(make_output_format("tensorboard", str(self.out_dir / "logs")))
+        elif self.tensorboard is not None:
+            run = self.tensorboard / f"{self.name}__seed{int(seed)}"
+            formats.append(make_output_format("tensorboard", str(run)))
+        if formats:
+            model.set_logger(Logger(folder=None, output_formats=formats))
+        cb = BudgetCallback(train_budget)
+        try:
+            model.learn(total_timesteps=n_timesteps, callback=cb)
+        finally:
+            vec.close()
+            model.logger.close()  # flush and close the CSV (and TensorBoard) files
+        spent = int(model.num_timesteps) + cfg.horizon  # training + the evaluation episode
+        if spent > budget:  # the callback makes this unreachable; keep the guard loud
+            raise BudgetExceeded(f"{self.name} spent {spent} > budget {budget}")
+        self.model = model
+        extra: dict[str, Any] = {
+            "algo": self.algo,
+            "action_mode": self.action_mode,
+            "n_envs": n_envs,
+            "train_steps": int(model.num_timesteps),
+            "eval_trials": cfg.horizon,
+            "eval_seed": self.eval_seed,
+            "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
+        }
+        if self.tuned:  # only then: the default methods' results stay byte for byte
+            extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
+            extra["hyperparams_sha256"] = tuned_hyperparams_sha256(self.algo)
+        if self.out_dir is not None:
+            model.save(self.out_dir / "model.zip")
+            extra["model_path"] = str(self.out_dir / "model.zip")
+        e, schedule, div = rollout_policy(
+            model, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
+        )
+        log = [{**ep, "method": self.name} for ep in cb.episodes]
+        return TuningResult(
+            method=self.name,
+            seed=int(seed),
+            gains=schedule,
+            e_max=e,
+            diverged_at=div,
+            trials_spent=spent,
+            budget=int(budget),
+            wall_time=time.perf_counter() - t0,
+            log=log,
+            extra=extra,
+        )
