@@ -62,8 +62,6 @@ nitpick_ignore_regex = [
 # Known docstring quirks, each reported to be fixed in the code (then drop its line):
 nitpick_ignore = [
     # public methods (ILCSimulator.trial, .run_batch) return types not in ilc_gym.__all__
-    ("py:class", "ilc_gym.simulator.TrialResult"),
-    ("py:class", "ilc_gym.simulator.BatchResult"),
     # "Other keywords: see ..." inside an Args: section reads as a parameter typed "Other"
     ("py:class", "Other"),
 ]
