@@ -55,7 +55,7 @@ from ilc_gym.sim.kernel_parts import (
     _fetch_add,
     _scalars,
     _shapes_inline,
-    _terms_inline,
+    _terms,
 )
 
 __all__ = ["NOMINAL_EXT", "N_STATS", "run_batch", "run_single", "trial", "trial_batch"]
@@ -110,18 +110,16 @@ def _accel(pt, pe, ext, q1, q2, v1, v2, nz, noisy, d, u1, u2, w1, w2, kp, kv, sh
     c2 = math.cos(q2)
     s2 = math.sin(q2)
     sh1, sh2 = _shapes_inline(pt, q1, q2, v1, v2)
-    a11, a12, a22, n1, n2 = _terms_inline(pt, q1, q2, v1, v2, c2, s2, sh1, sh2)  # plant, eq. (6)
+    a11, a12, a22, n1, n2 = _terms(pt, q1, q2, v1, v2, c2, s2, sh1, sh2)  # plant, eq. (6)
     if not noisy:
         y1, y2, z1, z2 = q1, q2, v1, v2
         if not share:
             sh1, sh2 = _shapes_inline(pe, q1, q2, v1, v2)
-        h11, h12, h22, m1, m2 = _terms_inline(pe, q1, q2, v1, v2, c2, s2, sh1, sh2)  # model
+        h11, h12, h22, m1, m2 = _terms(pe, q1, q2, v1, v2, c2, s2, sh1, sh2)  # model
     else:  # the controller sees measured (q, dq) = true + noise
         y1, y2, z1, z2 = q1 + nz[0], q2 + nz[1], v1 + nz[2], v2 + nz[3]
         sh1, sh2 = _shapes_inline(pe, y1, y2, z1, z2)
-        h11, h12, h22, m1, m2 = _terms_inline(
-            pe, y1, y2, z1, z2, math.cos(y2), math.sin(y2), sh1, sh2
-        )
+        h11, h12, h22, m1, m2 = _terms(pe, y1, y2, z1, z2, math.cos(y2), math.sin(y2), sh1, sh2)
     # eq. (3): u_c = A_hat [ddq_d + Kv de + Kp e] + b_hat + D_hat dq + g_hat + f_hat
     r1 = d[4] + kv * (d[2] - z1) + kp * (d[0] - y1) + w1
     r2 = d[5] + kv * (d[3] - z2) + kp * (d[1] - y2) + w2

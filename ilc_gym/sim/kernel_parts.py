@@ -124,11 +124,13 @@ def _fetch_add(typingctx, counter):
     return types.int64(counter), codegen
 
 
-#: :func:`_shapes` and :func:`_terms` inlined by numba into the caller, as both kernels
-#: use them. Left to LLVM, the digital kernel ran 8 % slower and the continuous one 20 %
-#: (side by side: experiments/bench_kernel_vs_rev.py, ilc-gym bench), for about 7 s
-#: less compile. :func:`_shape` (the Coulomb law with its tanh shortcut) is left to
-#: LLVM: inlined by numba into every stage of every specialisation, its dozens of
-#: copies were most of a cold compile that took minutes. Same functions, same bits.
+#: :func:`_shapes` and :func:`_terms` inlined by numba into the caller. The digital
+#: kernel inlines both: left to LLVM, its sample loop ran 8 % slower
+#: (experiments/bench_kernel_vs_rev.py). The continuous kernel inlines the shapes only:
+#: with both left to LLVM it ran 20 % slower against the probe (ilc-gym bench), with
+#: both inlined its nominal path took half again as long to compile for 5 % more
+#: speed. :func:`_shape` (the Coulomb law with its tanh shortcut) is left to LLVM:
+#: inlined by numba into every stage of every specialisation, its dozens of copies
+#: were most of a cold compile that took minutes. Same functions, same bits.
 _shapes_inline = njit(cache=True, inline="always")(_shapes.py_func)
 _terms_inline = njit(cache=True, inline="always")(_terms.py_func)
