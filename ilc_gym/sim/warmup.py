@@ -12,8 +12,8 @@ fresh install, a container image or a test run can pay the compilation once, up 
 The parts are independent (``continuous-nominal``: no noise and no limits, as in the
 paper; ``continuous-general``: noise or limits on; ``digital``), so processes can
 compile them side by side, one part each (the test suite does so). The calls go
-through the public simulators with the array types of real use, so the compiled signatures are the ones real runs
-load; results of the tiny problems are discarded.
+through the public simulators with the array types of real use, so the compiled
+signatures are the ones real runs load; results of the tiny problems are discarded.
 """
 
 from __future__ import annotations
