@@ -4,7 +4,10 @@ The ids are those of ``ilc-gym tune --method`` and ``compare --methods``: heuris
 grid, optuna-tpe/-cmaes/-gp, the RL agents ppo/sac/td3 with their default
 hyperparameters and ppo-tuned/sac-tuned/td3-tuned with those ``ilc-gym rl-search``
 found. Optuna and the RL agents are imported when asked for (they need the ``tune``
-and ``rl`` extras).
+and ``rl`` extras). Any other method is a tuner from outside the package
+(:mod:`agents.tuners.plugins`): ``module.path:Name``, an installed entry point of the
+group ``ilc_gym.tuners``, or (in Python) a tuner class or object, run by the referee
+within its budget.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 
 from agents.tuners.protocol import Tuner, TuningResult
 
-__all__ = ["METHODS", "RL_METHODS", "make_tuner", "run_tuner"]
+__all__ = ["METHODS", "RL_METHODS", "check_method", "make_tuner", "run_tuner"]
 
 METHODS = (
     "heuristic", "grid", "optuna-tpe", "optuna-cmaes", "optuna-gp", "ppo", "sac", "td3",
@@ -24,8 +27,22 @@ METHODS = (
 RL_METHODS = ("ppo", "sac", "td3", "ppo-tuned", "sac-tuned", "td3-tuned")
 
 
+def check_method(method: str, builtin: tuple[str, ...] = METHODS) -> str:
+    """``method`` if it is one of ``builtin`` or names a loadable outside tuner, else the
+    ``ValueError`` saying what is wrong (loads the plugin once: nothing runs)."""
+    if method in builtin:
+        return method
+    from agents.tuners.plugins import load_tuner
+
+    try:
+        load_tuner(method)
+    except ValueError as exc:
+        raise ValueError(f"{exc}; built-in methods: {', '.join(builtin)}") from None
+    return method
+
+
 def make_tuner(
-    method: str,
+    method: str | object,
     *,
     action_mode: str = "absolute",
     out_dir: str | Path | None = None,
@@ -35,7 +52,20 @@ def make_tuner(
 ) -> Tuner:
     """The tuner for ``method`` (RL methods in ``action_mode`` and logging to TensorBoard
     in ``tensorboard``; others ignore both). ``<algo>-tuned`` is the RL agent with the
-    hyperparameters of ``agents/hyperparams/tuned/<algo>.yml`` (``ilc-gym rl-search``)."""
+    hyperparameters of ``agents/hyperparams/tuned/<algo>.yml`` (``ilc-gym rl-search``).
+
+    Any other ``method`` is an outside tuner (:func:`agents.tuners.plugins.load_tuner`):
+    a ``module.path:Name`` or entry-point spec, a class or an object. A class or object
+    of the built-in protocol (``tune(budget, seed, env_kwargs)``, no ``search``) given in
+    Python is returned as it is (instantiated if a class)."""
+    if not isinstance(method, str) or method not in METHODS:
+        from agents.tuners.plugins import load_tuner
+
+        if not isinstance(method, str):
+            method = method() if isinstance(method, type) else method
+            if callable(getattr(method, "tune", None)) and not hasattr(method, "search"):
+                return method  # a tuner of the built-in protocol, given in Python
+        return load_tuner(method)  # type: ignore[return-value]
     if method == "heuristic":
         from agents.tuners.heuristic import HeuristicTuner
 
@@ -57,11 +87,11 @@ def make_tuner(
             # the tuned methods run as their search did (rl_search: 1 thread for all)
             **({"torch_threads": 1} if method.endswith("-tuned") else {}),
         )  # fmt: skip
-    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    raise AssertionError(method)  # unreachable: every id of METHODS is handled above
 
 
 def run_tuner(
-    method: str,
+    method: str | object,
     budget: int,
     seed: int,
     env_kwargs: dict[str, Any],
@@ -72,12 +102,23 @@ def run_tuner(
     rl_overrides: dict[str, Any] | None = None,
     tensorboard: str | Path | None = None,
 ) -> TuningResult:
-    """Build the tuner, run it and check it kept to its budget."""
+    """Build the tuner, run it and check it kept to its budget.
+
+    An outside tuner (a ``search(task)`` tuner: a spec, class or object) is run by the
+    referee, :func:`agents.tuners.plugins.referee`, which enforces the budget itself; its
+    result's method is the spec, or the object's ``name``. A built-in (or any object
+    with ``tune(budget, seed, env_kwargs)``) opens its own budgeted env."""
     tuner = make_tuner(
         method, action_mode=action_mode, out_dir=out_dir, storage=storage,
         rl_overrides=rl_overrides, tensorboard=tensorboard,
     )  # fmt: skip
-    res = tuner.tune(budget, seed, env_kwargs)
+    if callable(getattr(tuner, "search", None)):
+        from agents.tuners.plugins import referee
+
+        label = method if isinstance(method, str) else getattr(tuner, "name", type(tuner).__name__)
+        res = referee(tuner, budget, seed, env_kwargs, label)
+    else:
+        res = tuner.tune(budget, seed, env_kwargs)
     if res.trials_spent > budget:
         raise RuntimeError(f"{method} spent {res.trials_spent} > budget {budget}")
     res.extra["env_kwargs"] = dict(env_kwargs)
