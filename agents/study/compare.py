@@ -66,7 +66,7 @@ from agents.study.jobstore import (
 )
 from agents.study.options import add_env_arguments, check_budget, env_kwargs_from_args
 from agents.tuners.hyperparams import tuned_algo
-from agents.tuners.methods import RL_METHODS
+from agents.tuners.methods import RL_METHODS, file_key, method_type
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
 
@@ -88,7 +88,7 @@ FULL = {"budget": 20000, "seeds": [0, 1, 2, 3, 4]}
 
 def job_id(method: str, seed: int) -> str:
     """The name of a (method, seed) job: its result file and its run folder."""
-    return f"{method}__seed{seed}"
+    return f"{file_key(method)}__seed{seed}"
 
 
 def job_specs(
@@ -332,9 +332,11 @@ def _parser() -> Parser:
         "--methods",
         nargs="+",
         default=None,
-        choices=METHOD_CHOICES,
-        help="methods (default: all but the -tuned ones; with --generalize-from: all in "
-        "results.json)",
+        type=method_type(METHOD_CHOICES),
+        metavar="METHOD",
+        help=f"methods: built-in ({', '.join(METHOD_CHOICES)}), module.path:Name of your own "
+        "tuner or an installed one's name (docs/own_tuner.md); default: all built-in but "
+        "the -tuned ones; with --generalize-from: all in results.json",
     )
     p.add_argument("--out", type=str, default="runs/compare",
                    help="output folder; rerunning the same command there resumes it")  # fmt: skip

@@ -52,7 +52,7 @@ import numpy as np
 
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out
 from agents.tuners.budget import make_vec, play, replay
-from agents.tuners.methods import RL_METHODS, make_tuner, run_tuner
+from agents.tuners.methods import RL_METHODS, file_key, make_tuner, method_type, run_tuner
 from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError
@@ -422,7 +422,7 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
             piece(f"oracle__d{i}", lambda i=i: oracle_piece(cfg, i, robust, softs))["gains"]
         )
         for m in cfg.tuners:
-            r = piece(f"tune__{m}__d{i}", lambda m=m, i=i: tuner_piece(cfg, m, i))
+            r = piece(f"tune__{file_key(m)}__d{i}", lambda m=m, i=i: tuner_piece(cfg, m, i))
             gains[m] = np.array(r["gains"])
         ev = piece(f"eval__d{i}", lambda i=i, g=gains: eval_piece(cfg, i, g, rules, policy()))
         for m in metas:
@@ -451,7 +451,13 @@ def main(argv: list[str] | None = None) -> int:
                  "tuner_seed", "ppo_timesteps"):  # fmt: skip
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
                        help=f"(default {getattr(d, name)})")  # fmt: skip
-    p.add_argument("--tuners", nargs="*", default=list(d.tuners), choices=[*TUNERS, "optuna-gp"])
+    p.add_argument(
+        "--tuners", nargs="*", default=list(d.tuners), metavar="METHOD",
+        type=method_type((*TUNERS, "optuna-gp")),
+        help=f"tuners run from scratch on every held-out draw: built-in ({', '.join(TUNERS)}, "
+        "optuna-gp), module.path:Name of your own or an installed one's name "
+        f"(docs/own_tuner.md); default {' '.join(d.tuners)}",
+    )  # fmt: skip
     p.add_argument(
         "--meta-methods", nargs="*", default=list(d.meta_methods), choices=RL_METHODS,
         help="RL agents meta-trained on training robots for --ppo-timesteps steps and "

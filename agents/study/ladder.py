@@ -58,7 +58,7 @@ from agents.study.executors import EXECUTORS, run_jobs
 from agents.study.jobstore import JobStore, check_tuned_result, prepare_out, write_json_atomic
 from agents.study.options import add_env_arguments, env_kwargs_from_args
 from agents.tuners.evaluate import evaluate
-from agents.tuners.methods import run_tuner
+from agents.tuners.methods import file_key, method_type, run_tuner
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser
 
@@ -134,7 +134,7 @@ class LadderConfig:
 
 
 def job_key(method: str, budget: int, seed: int) -> str:
-    return f"{method}__b{budget}__s{seed}"
+    return f"{file_key(method)}__b{budget}__s{seed}"
 
 
 def _curve(log: list[dict[str, Any]]) -> list[list[float]]:
@@ -396,7 +396,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym ladder", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=METHOD_CHOICES)
+    p.add_argument(
+        "--methods", nargs="+", default=list(ALL_METHODS), metavar="METHOD",
+        type=method_type(METHOD_CHOICES),
+        help=f"built-in ({', '.join(METHOD_CHOICES)}), module.path:Name of your own tuner or "
+        "an installed one's name (docs/own_tuner.md); default: all built-in but the -tuned",
+    )  # fmt: skip
     p.add_argument("--budgets", type=int, nargs="+", default=list(DEFAULT_BUDGETS),
                    help=f"ILC trials per run (default {list(DEFAULT_BUDGETS)})")  # fmt: skip
     p.add_argument("--seeds", type=int, default=10, help="seeds at budgets <= --small-max")
@@ -456,11 +461,12 @@ def main(argv: list[str] | None = None) -> int:
     if min(args.budgets) < 1 or min(args.seeds, args.seeds_large) < 1 or args.margin < 0:
         p.error("--budgets and --seeds must be >= 1, --margin >= 0")
     caps = dict(DEFAULT_MAX_BUDGET)
+    cfg_methods = (*METHOD_CHOICES, *args.methods)
     if args.max_budget is not None:
         caps = {}
         for item in args.max_budget:
             name, _, n = item.partition("=")
-            if name not in METHOD_CHOICES or not n.isdigit() or int(n) < 1:
+            if name not in cfg_methods or not n.isdigit() or int(n) < 1:
                 p.error(f"--max-budget takes METHOD=N with a method id and N >= 1, got {item!r}")
             caps[name] = int(n)
     cfg = LadderConfig(

@@ -86,8 +86,10 @@ def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -
 def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) -> None:
     """Refuse a budget below one learning run (one episode) for a method that needs one."""
     horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
+    from agents.tuners.methods import METHODS  # outside tuners play whole episodes too
+
     runs = [m for m in methods if m.removesuffix("-inc") in ("heuristic", "grid")
-            or m.startswith("optuna")]  # fmt: skip
+            or m.startswith("optuna") or m.removesuffix("-inc") not in METHODS]  # fmt: skip
     if runs and budget < horizon:
         raise UsageError(
             "--budget",

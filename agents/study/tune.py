@@ -22,7 +22,7 @@ from agents.study.options import (
     env_kwargs_from_args,
 )
 from agents.tuners.evaluate import evaluate
-from agents.tuners.methods import METHODS, RL_METHODS, run_tuner
+from agents.tuners.methods import METHODS, RL_METHODS, file_key, method_type, run_tuner
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
 
@@ -37,7 +37,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str]) -> int:
     p = Parser(prog="ilc-gym tune", description=__doc__)
-    p.add_argument("--method", required=True, choices=METHODS)
+    p.add_argument(
+        "--method", required=True, type=method_type(METHODS), metavar="METHOD",
+        help=f"a built-in method ({', '.join(METHODS)}), module.path:Name of your own tuner, "
+        "or the name of an installed one (entry point group ilc_gym.tuners); see "
+        "docs/own_tuner.md",
+    )  # fmt: skip
     p.add_argument("--budget", type=int, required=True, help="total ILC trials allowed")
     p.add_argument("--seed", type=int, default=0, help="integer >= 0")
     p.add_argument("--out", type=str, required=True,
@@ -101,7 +106,7 @@ def _main(argv: list[str]) -> int:
 
 def _result_name(method: str, action_mode: str) -> str:
     rl = method in RL_METHODS
-    return f"{method}-inc" if rl and action_mode == "increment" else method
+    return f"{method}-inc" if rl and action_mode == "increment" else file_key(method)
 
 
 def _interrupted(exc: BaseException) -> bool:

@@ -12,12 +12,16 @@ within its budget.
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from agents.tuners.protocol import Tuner, TuningResult
 
-__all__ = ["METHODS", "RL_METHODS", "check_method", "make_tuner", "run_tuner"]
+__all__ = [
+    "METHODS", "RL_METHODS", "check_method", "file_key", "make_tuner", "method_type", "run_tuner",
+]  # fmt: skip
 
 METHODS = (
     "heuristic", "grid", "optuna-tpe", "optuna-cmaes", "optuna-gp", "ppo", "sac", "td3",
@@ -39,6 +43,24 @@ def check_method(method: str, builtin: tuple[str, ...] = METHODS) -> str:
     except ValueError as exc:
         raise ValueError(f"{exc}; built-in methods: {', '.join(builtin)}") from None
     return method
+
+
+def method_type(builtin: tuple[str, ...] = METHODS) -> Callable[[str], str]:
+    """An argparse ``type`` for ``--method``: :func:`check_method` against ``builtin``, its
+    error reported as ``argument --method: ...`` (one line, exit status 2)."""
+
+    def method(text: str) -> str:
+        try:
+            return check_method(text, builtin)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return method
+
+
+def file_key(method: str) -> str:
+    """``method`` as it appears in file names: ``module.path:Name`` -> ``module.path+Name``."""
+    return method.replace(":", "+")
 
 
 def make_tuner(
