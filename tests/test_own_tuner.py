@@ -75,10 +75,9 @@ def test_a_tuner_within_its_budget_is_charged_what_it_played(example_on_path):
 def test_the_python_api_takes_a_class_an_object_or_a_spec_alike(example_on_path):
     from ilc_gym_random_tuner import RandomSearch
 
-    runs = [run_tuner(m, 30, 2, ENV)
-            for m in (RandomSearch, RandomSearch(), "ilc_gym_random_tuner:RandomSearch")]  # fmt: skip
-    assert [r.method for r in runs] == ["random-search", "random-search",
-                                        "ilc_gym_random_tuner:RandomSearch"]  # fmt: skip
+    spec = "ilc_gym_random_tuner:RandomSearch"
+    runs = [run_tuner(m, 30, 2, ENV) for m in (RandomSearch, RandomSearch(), spec)]
+    assert [r.method for r in runs] == ["random-search", "random-search", spec]
     for r in runs[1:]:
         np.testing.assert_array_equal(r.gains, runs[0].gains)
         assert [e["score"] for e in r.log] == [e["score"] for e in runs[0].log]
