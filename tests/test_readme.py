@@ -114,8 +114,9 @@ def test_the_env_table_lists_every_registered_env():
 
 def test_the_tuner_table_names_the_cli_methods():
     listed = _table_first_column("Tuners")
-    choices = re.search(r"--method \{([^}]*)\}", _cli_help(["tune"])).group(1).split(",")
-    assert sorted(listed) == sorted(choices)
+    text = " ".join(_cli_help(["tune"]).split())
+    builtin = re.search(r"a built-in method \(([^)]*)\)", text).group(1).split(", ")
+    assert sorted(listed) == sorted(builtin)
 
 
 @pytest.mark.parametrize("link", re.findall(r"\]\((?!https?://)([^)#]+)\)", TEXT))
