@@ -1,0 +1,82 @@
+"""Write ``agents/study/scores.json``: the reference returns of the normalized score.
+
+Score 0 is the centre of the action box (action 0, what an untrained Gaussian policy
+plays on average), score 1 the best known policy of the task, both scored as the study
+scores them: ``TT3000DigitalILC-v0`` and ``TT3000ILC-v0`` by the referee's episode
+(``evaluate``, eval seed 0, as ``ladder`` and ``compare`` score), the robot family as
+``headroom`` does (the mean over held-out draws 0-15 and evaluation seeds 9000-9002).
+The best known returns are read from the committed results; the centre's are computed
+here with the env. Run: ``python experiments/normalized_score_refs.py``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from agents.study.headroom import _episodes
+from agents.tuners.evaluate import evaluate
+from agents.tuners.protocol import EnvConfig, task_constants
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "experiments" / "results"
+OUT = ROOT / "agents" / "study" / "scores.json"
+
+
+def centre_gains(env_kwargs: dict) -> np.ndarray:
+    space, _, _ = task_constants(EnvConfig.from_env_kwargs(env_kwargs))
+    return space.to_gains(np.zeros(4))
+
+
+def ladder_best(folder: str) -> tuple[float, str]:
+    s = json.loads((RESULTS / folder / "ladder.json").read_text())["summary"]
+    return float(s["best_known"]), f"experiments/results/{folder}/ladder.json: {s['best_known_source']}"
+
+
+def main() -> None:
+    tasks = {}
+    for task, env, folder in (("TT3000DigitalILC-v0", {"env_id": "TT3000DigitalILC-v0"},
+                               "ladder_digital"), ("TT3000ILC-v0", {}, "ladder_v0")):  # fmt: skip
+        g = centre_gains(env)
+        best, source = ladder_best(folder)
+        tasks[task] = {
+            "centre": evaluate(g, env, eval_seed=0)["episode_return"],
+            "centre_source": f"referee episode (eval seed 0) of the centre gains {g.tolist()}",
+            "best": best,
+            "best_source": source,
+            "scored_as": "one referee episode, eval seed 0 (ilc-gym ladder, compare)",
+        }
+    h = json.loads((RESULTS / "headroom_digital" / "headroom.json").read_text())
+    fam = {"env_id": "TT3000DigitalILC-v0", "robot_family": "heldout"}
+    g = centre_gains({**fam, "heldout_index": 0})  # one gain space for every draw
+    centre = []
+    for ev in h["evals"]:
+        kw = {**fam, "heldout_index": ev["heldout_index"]}
+        seeds = ev["eval_seeds"]
+        centre += _episodes(kw, np.tile(g, (len(seeds), 1)), seeds).returns.tolist()
+    oracle = [r for ev in h["evals"] for r in ev["returns"]["oracle"]]
+    n = len(h["evals"])
+    tasks["TT3000DigitalILC-v0/robot_family"] = {
+        "centre": float(np.mean(centre)),
+        "centre_source": f"mean over {n} held-out draws x their 3 evaluation seeds of the "
+        f"centre gains {g.tolist()}",
+        "best": float(np.mean(oracle)),
+        "best_source": "experiments/results/headroom_digital/headroom.json: the per-draw "
+        "oracles' mean return",
+        "scored_as": "mean over held-out draws 0-15 and eval seeds 9000-9002 (ilc-gym headroom)",
+    }
+    doc = {
+        "version": 1,
+        "definition": "score = (return - centre) / (best - centre): 0 for the centre of the "
+        "action box (action 0), 1 for the best known policy of the task",
+        "made_by": "experiments/normalized_score_refs.py",
+        "tasks": tasks,
+    }
+    OUT.write_text(json.dumps(doc, indent=1) + "\n")
+    print(json.dumps(doc, indent=1))
+
+
+if __name__ == "__main__":
+    main()
