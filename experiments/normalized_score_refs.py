@@ -32,7 +32,9 @@ def centre_gains(env_kwargs: dict) -> np.ndarray:
 
 def ladder_best(folder: str) -> tuple[float, str]:
     s = json.loads((RESULTS / folder / "ladder.json").read_text())["summary"]
-    return float(s["best_known"]), f"experiments/results/{folder}/ladder.json: {s['best_known_source']}"
+    return float(
+        s["best_known"]
+    ), f"experiments/results/{folder}/ladder.json: {s['best_known_source']}"
 
 
 def main() -> None:

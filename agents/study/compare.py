@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from agents.study import scores
 from agents.study.executors import EXECUTORS, run_jobs
 from agents.study.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
 from agents.study.jobstore import (
@@ -204,8 +205,11 @@ def _final_gains(ev: dict[str, Any]) -> np.ndarray:
     return g[-1] if g.ndim == 2 else g
 
 
-def write_outputs(rows: list[dict[str, Any]], out: Path, budget: int) -> str:
-    """Write JSON, CSV, markdown table and plots; return the table text."""
+def write_outputs(
+    rows: list[dict[str, Any]], out: Path, budget: int, env_kwargs: dict[str, Any] | None = None
+) -> str:
+    """Write JSON, CSV, markdown table and plots; return the table text. With the env
+    kwargs of a task that has normalized-score references, the table has a score column."""
     out.mkdir(parents=True, exist_ok=True)
     det = [
         {"method": r["method"], "seed": r["seed"],
@@ -236,6 +240,13 @@ def write_outputs(rows: list[dict[str, Any]], out: Path, budget: int) -> str:
         "| episode return | trials spent | wall time [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    task = scores.task_key(env_kwargs) if env_kwargs is not None else None
+    if task is not None:  # the normalized score next to the raw return
+        lines[0] += (f" Score: the normalized score (version {scores.SCORES_VERSION}, "
+                     "agents/study/scores.json): 0 the centre of the action box, 1 the best "
+                     f"known policy of {task}.")  # fmt: skip
+        lines[2] = lines[2].replace("| episode return |", "| episode return | score |")
+        lines[3] += "---|"
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
         gs = np.stack([_final_gains(r["eval"]) for r in rs])
@@ -246,6 +257,11 @@ def write_outputs(rows: list[dict[str, Any]], out: Path, budget: int) -> str:
             _fmt([e["peak_e_max"] for e in ev]),
             f"{np.mean([e['monotone_tol'] for e in ev]):.2f}",
             _fmt([e["episode_return"] for e in ev], ".4g"),
+            *(
+                [_fmt([scores.normalized_score(task, e["episode_return"]) for e in ev], ".3f")]
+                if task is not None
+                else []
+            ),
             _fmt([r["result"].trials_spent for r in rs], ".4g"),
             _fmt([r["result"].wall_time for r in rs], ".2f"),
         ]
@@ -461,7 +477,7 @@ def _main(argv: list[str]) -> int:
         print(f"ilc-gym compare: interrupted; kept {kept} of {n_jobs} jobs in {out}/jobs; "
               f"resume with: {resume}", file=sys.stderr)  # fmt: skip
         return 130
-    table = write_outputs(rows, out, budget)
+    table = write_outputs(rows, out, budget, env_kwargs)
     print(table)
     if args.generalize:
         print(generalize_from(out, out, tuple(args.spreads), args.n_draws,

@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.study import stats
+from agents.study import scores, stats
 from agents.study.compare import ALL_METHODS, METHOD_CHOICES
 from agents.study.executors import EXECUTORS, run_jobs
 from agents.study.jobstore import JobStore, check_tuned_result, prepare_out, write_json_atomic
@@ -285,7 +285,14 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
                   "budget_aware": aware}  # fmt: skip
     done = {job_key(r["method"], r["budget"], r["seed"]) for r in records}
     missing = [job_key(*j) for j in cfg.jobs() if job_key(*j) not in done]
+    task = scores.task_key(cfg.env_kwargs)  # the normalized score, where it has references
+    if task is not None:
+        for per_m in per.values():
+            for p in per_m.values():
+                # affine and increasing: the score's IQM and CI are those of the return
+                p["score_IQM"] = [scores.normalized_score(task, x) for x in p["IQM"]]
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
+            "score_task": task, "scores_version": scores.SCORES_VERSION,
             "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
             "n_jobs": len(cfg.jobs()), "missing_jobs": missing,
             "total_wall_time": float(sum(r["wall_time"] for r in records))}  # fmt: skip
@@ -309,16 +316,25 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
         f"Best known return {s['best_known']:.3f} ({s['best_known_source']}); target = best "
         f"known - {s['margin']} = {s['target']:.3f}. Final returns scored by the referee; "
         "IQM and mean over seeds with 95 % stratified bootstrap intervals.",
+    ]
+    scored = s.get("score_task") is not None
+    if scored:
+        lines += ["", f"Score: the normalized score (version {s['scores_version']}, "
+                  "agents/study/scores.json) of the IQM: 0 the centre of the action box, 1 the "
+                  f"best known policy of {s['score_task']}."]  # fmt: skip
+    lines += [
         "",
-        "| method | budget | seeds | IQM [95 % CI] | mean [95 % CI] | trials spent | at target |",
-        "|---|---|---|---|---|---|---|",
+        "| method | budget | seeds | IQM [95 % CI] | mean [95 % CI] | trials spent | at target |"
+        + (" score [95 % CI] |" if scored else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if scored else ""),
     ]
     for m, per in s["per_budget"].items():
         for b, p in per.items():
             sp = p["trials_spent"]
             spent = str(sp[0]) if min(sp) == max(sp) else f"{min(sp)}-{max(sp)}"
+            score = f" {_ci(p['score_IQM'])} |" if "score_IQM" in p else ""
             lines.append(f"| {m} | {b} | {p['n_seeds']} | {_ci(p['IQM'])} | {_ci(p['mean'])} "
-                         f"| {spent} | {p['at_target']:.2f} |")  # fmt: skip
+                         f"| {spent} | {p['at_target']:.2f} |{score}")  # fmt: skip
     lines += ["", "Trials to target (anytime: in each method's largest-budget runs; "
               "budget-aware: the smallest budget where half the seeds' final results are at "
               "target).", "",
