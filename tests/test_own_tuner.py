@@ -177,3 +177,14 @@ def test_tune_and_compare_run_the_installed_tuner(installed, tmp_path):
     rows = json.loads((out / "results.json").read_text())
     assert {r["method"] for r in rows} == {"random-search", "ilc_gym_random_tuner:RandomSearch"}
     assert all(r["result"]["trials_spent"] == 40 for r in rows)
+
+
+def test_the_docs_python_example_runs(example_on_path):
+    import re
+
+    text = (ROOT / "docs" / "own_tuner.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    code = code.replace("budget=400", "budget=80")  # the same call, on a smaller budget
+    ns: dict = {}
+    exec(compile(code, "docs/own_tuner.md", "exec"), ns)
+    assert ns["result"].trials_spent == 80 and ns["result"].extra["stopped"] is False
