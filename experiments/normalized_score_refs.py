@@ -11,6 +11,7 @@ here with the env. Run: ``python experiments/normalized_score_refs.py``.
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -38,6 +39,9 @@ def ladder_best(folder: str) -> tuple[float, str]:
 
 
 def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", type=Path, default=OUT, help=f"output file (default {OUT})")
+    args = p.parse_args()
     tasks = {}
     for task, env, folder in (("TT3000DigitalILC-v0", {"env_id": "TT3000DigitalILC-v0"},
                                "ladder_digital"), ("TT3000ILC-v0", {}, "ladder_v0")):  # fmt: skip
@@ -76,7 +80,7 @@ def main() -> None:
         "made_by": "experiments/normalized_score_refs.py",
         "tasks": tasks,
     }
-    OUT.write_text(json.dumps(doc, indent=1) + "\n")
+    args.out.write_text(json.dumps(doc, indent=1) + "\n")
     print(json.dumps(doc, indent=1))
 
 

@@ -24,6 +24,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "agents.study.ladder",
         "every tuner at several budgets; trials-to-target (resumable)",
     ),
+    "leaderboard": (
+        "agents.study.leaderboard",
+        "your ladder runs against the committed baselines: normalized score, ECDF",
+    ),
     "headroom": (
         "agents.study.headroom",
         "robot family: per-draw oracles vs robust gains vs tuners",

@@ -1,0 +1,217 @@
+"""``ilc-gym leaderboard``: your ladder runs against the committed baselines, normalized.
+
+Reads ladder folders (``ilc-gym ladder --out DIR``: ``ladder.json``, else the finished
+``jobs/*.json`` of a partial one) and, unless ``--no-archive``, the committed baseline
+ladders (experiments/results/ladder_digital and ladder_v0 of a source checkout), without
+rerunning anything. Every run is put on the normalized score of its task (version of
+agents/study/scores.json: 0 the centre of the action box, 1 the best known policy); a
+folder whose task has no references (other env kwargs) is skipped, and said so.
+
+Writes to --out:
+
+- leaderboard.md / leaderboard.json: per task, method and budget the normalized score
+  of the referee's final return, IQM with its 95 % stratified bootstrap interval over
+  seeds, and the number of seeds;
+- leaderboard_ecdf.png: COCO-style runtime distributions, per task: for targets evenly
+  spaced in score from 0 to 1 (--targets), the fraction of (run, target) pairs whose
+  best-so-far score (the tuner's own episode returns, normalized) reached the target
+  against the trials spent (log axis), in each method's largest-budget runs.
+
+A method that appears in more than one folder of the same task is labelled with its
+folder name as well.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.study import scores, stats
+from agents.study.jobstore import atomic_write_text, write_json_atomic
+from ilc_gym.common.cli import Parser, UsageError, guarded
+
+__all__ = ["ARCHIVE", "collect", "ecdf", "main", "table"]
+
+#: the committed baseline ladders (in a source checkout; absent from an installed wheel)
+ARCHIVE = tuple(
+    Path(__file__).resolve().parents[2] / "experiments" / "results" / name
+    for name in ("ladder_digital", "ladder_v0")
+)
+
+
+def _records(folder: Path) -> list[dict[str, Any]]:
+    if (folder / "ladder.json").is_file():
+        return json.loads((folder / "ladder.json").read_text())["records"]
+    jobs = sorted((folder / "jobs").glob("*.json"))
+    if not jobs:
+        raise UsageError("RUNS", f"{folder} holds no ladder.json and no jobs/*.json")
+    return [json.loads(p.read_text()) for p in jobs]
+
+
+def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
+    """The runs of ``folders`` with their task, label and normalized scores; the notes
+    on folders skipped."""
+    runs, notes, seen = [], [], defaultdict(set)
+    loaded = []
+    for folder in folders:
+        cmd = folder / "command.json"
+        if not cmd.is_file():
+            raise UsageError("RUNS", f"{folder} is not a ladder folder (no command.json)")
+        config = json.loads(cmd.read_text())
+        if config.get("command") != "ladder":
+            raise UsageError("RUNS", f"{folder} holds an ilc-gym {config.get('command')} run")
+        task = scores.task_key(config.get("env_kwargs"))
+        if task is None:
+            notes.append(f"{folder}: its env kwargs {config.get('env_kwargs')} have no "
+                         "normalized-score references; skipped")  # fmt: skip
+            continue
+        recs = _records(folder)
+        loaded.append((folder, task, recs))
+        for r in recs:
+            seen[(task, r["method"])].add(folder)
+    for folder, task, recs in loaded:
+        for r in recs:
+            m = r["method"]
+            label = m if len(seen[(task, m)]) == 1 else f"{m} ({folder.name})"
+            runs.append({
+                "task": task, "method": label, "budget": int(r["budget"]),
+                "seed": int(r["seed"]), "return": float(r["episode_return"]),
+                "score": scores.normalized_score(task, r["episode_return"]),
+                "curve": [[int(t), scores.normalized_score(task, s)] for t, s in r["curve"]],
+            })  # fmt: skip
+    return runs, notes
+
+
+def table(runs: list[dict[str, Any]], *, reps: int = 2000) -> dict[str, Any]:
+    """``{task: {method: {budget: {"n", "IQM": (point, lo, hi)}}}}`` of the scores."""
+    out: dict[str, Any] = {}
+    for task in sorted({r["task"] for r in runs}):
+        rt = [r for r in runs if r["task"] == task]
+        out[task] = {}
+        for m in dict.fromkeys(r["method"] for r in rt):
+            out[task][m] = {}
+            for b in sorted({r["budget"] for r in rt if r["method"] == m}):
+                s = np.array([r["score"] for r in rt if r["method"] == m and r["budget"] == b])
+                ci = stats.stratified_bootstrap_ci(s, stats.iqm, reps=reps)
+                out[task][m][str(b)] = {"n": len(s), "IQM": [float(x) for x in ci]}
+    return out
+
+
+def ecdf(
+    runs: list[dict[str, Any]], targets: np.ndarray, grid: np.ndarray
+) -> dict[tuple[str, str], np.ndarray]:
+    """(task, method) -> fraction of (run, target) pairs reached by each trial count of
+    ``grid``, over each method's largest-budget runs."""
+    out = {}
+    for task, m in dict.fromkeys((r["task"], r["method"]) for r in runs):
+        rm = [r for r in runs if r["task"] == task and r["method"] == m]
+        top = max(r["budget"] for r in rm)
+        hits = np.zeros(grid.shape)
+        n = 0
+        for r in (r for r in rm if r["budget"] == top):
+            best = np.full(grid.shape, -np.inf)
+            for t, s in r["curve"]:
+                best[grid >= t] = np.maximum(best[grid >= t], s)
+            hits += (best[None, :] >= targets[:, None]).sum(axis=0)
+            n += len(targets)
+        out[(task, m)] = hits / n
+    return out
+
+
+def _markdown(tab: dict[str, Any], notes: list[str]) -> str:
+    lines = [f"Normalized score (version {scores.SCORES_VERSION}, agents/study/scores.json: 0 "
+             "the centre of the action box, 1 the best known policy) of the referee's final "
+             "return: IQM over seeds [95 % stratified bootstrap interval] (seeds)."]  # fmt: skip
+    for task, per in tab.items():
+        budgets = sorted({int(b) for m in per.values() for b in m})
+        lines += ["", f"## {task}", "", "| method | " + " | ".join(map(str, budgets)) + " |",
+                  "|---|" + "---|" * len(budgets)]  # fmt: skip
+        for m, cells in per.items():
+            row = []
+            for b in budgets:
+                c = cells.get(str(b))
+                q = c and c["IQM"]
+                row.append("-" if c is None else f"{q[0]:.2f} [{q[1]:.2f}, {q[2]:.2f}] ({c['n']})")
+            lines.append(f"| {m} | " + " | ".join(row) + " |")
+    lines += [""] + [f"Note: {n}" for n in notes]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _plot(curves: dict, grid: np.ndarray, n_targets: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({t for t, _ in curves})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4), squeeze=False)
+    colors = list(plt.cm.tab20.colors[::2]) + list(plt.cm.tab20.colors[1::2])  # 20 distinct
+    for ax, task in zip(axes[0], tasks, strict=True):
+        ax.set_prop_cycle(color=colors)
+        for (t, m), y in curves.items():
+            if t == task:
+                ax.step(grid, y, where="post", lw=1.3, label=m)
+        ax.set_xscale("log")
+        ax.set_ylim(0, 1.02)
+        ax.set_xlabel("ILC trials spent (log)")
+        ax.set_ylabel(f"fraction of (run, target) pairs, {n_targets} targets in score 0..1")
+        ax.set_title(task, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ilc-gym leaderboard`` (one error path: :mod:`ilc_gym.common.cli`)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return guarded("ilc-gym leaderboard", _main, argv)
+
+
+def _main(argv: list[str]) -> int:
+    p = Parser(prog="ilc-gym leaderboard", description=__doc__,
+               formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("runs", nargs="*", type=Path, metavar="RUNS",
+                   help="ladder folders (ilc-gym ladder --out DIR)")  # fmt: skip
+    p.add_argument("--no-archive", action="store_true", help="leave out the committed ladders")
+    p.add_argument("--targets", type=int, default=11,
+                   help="ECDF targets, evenly spaced in score 0..1 (default 11)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=Path("runs/leaderboard"))
+    args = p.parse_args(argv)
+    if args.targets < 2:
+        raise UsageError("--targets", f"must be >= 2, got {args.targets}")
+    folders = list(args.runs) + ([] if args.no_archive else [a for a in ARCHIVE if a.is_dir()])
+    if not folders:
+        raise UsageError("RUNS", "give ladder folders (no committed archive here)")
+    runs, notes = collect(list(dict.fromkeys(f.resolve() for f in folders)))
+    if not runs:
+        raise UsageError("RUNS", "no run has a task with normalized-score references")
+    tab = table(runs)
+    targets = np.linspace(0.0, 1.0, args.targets)
+    top = max(r["budget"] for r in runs)
+    grid = np.unique(np.geomspace(1, top, 300).astype(int))
+    curves = ecdf(runs, targets, grid)
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = _markdown(tab, notes)
+    atomic_write_text(args.out / "leaderboard.md", text)
+    write_json_atomic(args.out / "leaderboard.json", {
+        "scores_version": scores.SCORES_VERSION, "folders": [str(f) for f in folders],
+        "table": tab, "targets": targets.tolist(), "notes": notes,
+        "ecdf": {f"{t} | {m}": {"trials": grid.tolist(), "fraction": y.tolist()}
+                 for (t, m), y in curves.items()},
+    })  # fmt: skip
+    _plot(curves, grid, args.targets, args.out / "leaderboard_ecdf.png")
+    print(text)
+    print(f"wrote {args.out}/ (leaderboard.md, leaderboard.json, leaderboard_ecdf.png)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
