@@ -33,9 +33,16 @@ def test_monotone_verdicts_follow_their_definitions():
     assert monotone_above_floor(np.array([1.0, 0.5, 2e-5, 3e-5]), floor=1e-4)
 
 
-def test_committed_report_recomputes_from_the_code_tanh_and_sign_position():
-    # tanh is the package default, sign-position the report's third result column.
-    errors = check(SUMMARY, REPORT, variants=("tanh", "sign-position"))
+def test_committed_report_recomputes_from_the_code_tanh():
+    # tanh is the package default; every number of its column must come out again
+    errors = check(SUMMARY, REPORT, variants=("tanh",))
+    assert errors == []
+
+
+@pytest.mark.slow  # the second column recomputed: a long reproduction
+def test_committed_report_recomputes_from_the_code_sign_position():
+    # sign-position is the report's third result column (eq. (10) read literally)
+    errors = check(SUMMARY, REPORT, variants=("sign-position",))
     assert errors == []
 
 

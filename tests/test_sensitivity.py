@@ -61,6 +61,7 @@ def test_cli_scores_an_env_variant_and_records_it(tmp_path):
     assert '{"velocity": "ideal"}' in (tmp_path / "v" / "sensitivity.md").read_text()
 
 
+@pytest.mark.slow  # 64 paired seeds x 2 tasks: the statistical claim of the physics page
 def test_with_a_tachometer_doubling_kv_pays_where_on_the_default_task_it_costs():
     # Why the digital task keeps its differenced-encoder velocity (README): that noise is
     # what bounds Kv. At the committed best gains, over 64 seeds (paired, the same encoder
