@@ -122,9 +122,15 @@ def job_specs(
     return specs
 
 
-def _jobs(out: Path) -> JobStore:
-    """The comparison's finished jobs: ``out/jobs/<method>__seed<seed>.json``."""
-    return JobStore(out / "jobs")
+def _jobs(out: Path, specs: list[dict[str, Any]] | None = None) -> JobStore:
+    """The comparison's finished jobs: ``out/jobs/<method>__seed<seed>.json``, each
+    checked against its spec (method, seed, budget, env kwargs, RL overrides)."""
+    what = {job_id(s["method"], s["seed"]): {k: s[k] for k in _JOB_FIELDS} for s in specs or []}
+    return JobStore(out / "jobs", describe=lambda key: what.get(key, {"key": key}))
+
+
+#: what a comparison's job file records of its job
+_JOB_FIELDS = ("method", "seed", "budget", "env_kwargs", "rl_overrides")
 
 
 def _clear_partial(out: Path, spec: dict[str, Any]) -> None:
@@ -157,7 +163,7 @@ def run_comparison(
     (out / "jobs").mkdir(parents=True, exist_ok=True)
     (out / "optuna").mkdir(exist_ok=True)
     specs = job_specs(methods, seeds, budget, out, env_kwargs, rl_overrides)
-    store = _jobs(out)
+    store = _jobs(out, specs)
     todo = []
     for s in specs:
         key = job_id(s["method"], s["seed"])
@@ -190,7 +196,7 @@ def run_comparison(
 def count_finished(out: Path, methods: list[str], seeds: list[int]) -> int:
     """How many of the comparison's jobs have a result file in ``out``."""
     store = _jobs(out)
-    return sum(store.done(job_id(m, s)) for m in methods for s in seeds)
+    return sum(store.exists(job_id(m, s)) for m in methods for s in seeds)
 
 
 def _fmt(values: list[float], fmt: str = ".3g") -> str:

@@ -33,7 +33,8 @@ every return the ladder's own runs reached. The target is that minus ``--margin`
 - *budget-aware*: the smallest ladder budget at which at least half the seeds' final
   results (as the referee scores them) reach the target.
 
-Outputs in ``--out``: ``jobs/`` (one JSON per run), ``ladder.json`` (every record
+Outputs in ``--out``: ``jobs/`` (one checked JSON per run), ``timing.json`` (wall
+times, informative), ``ladder.json`` (every record
 without wall times, the aggregates), ``ladder.md`` (tables: IQM and mean of the
 final return with 95 % stratified bootstrap intervals per method and budget, trials
 spent, trials-to-target), ``ladder.png`` (best-so-far return vs trials spent, log x,
@@ -182,6 +183,15 @@ def run_spec(spec: dict[str, Any]) -> dict[str, Any]:
                    Path(spec["run_dir"]), spec["rl_overrides"])  # fmt: skip
 
 
+def job_store(cfg: LadderConfig, out: Path) -> JobStore:
+    """The ladder's checked job files ``out/jobs/<key>.json``: each records its method,
+    budget, seed, env kwargs and RL overrides (:class:`agents.study.jobstore.JobStore`)."""
+    what = {job_key(m, b, s): {"method": m, "budget": b, "seed": s, "env_kwargs": cfg.env_kwargs,
+                               "rl_overrides": cfg.rl_overrides}
+            for m, b, s in cfg.jobs()}  # fmt: skip
+    return JobStore(out / "jobs", describe=lambda key: what.get(key, {"key": key}))
+
+
 def run_ladder(
     cfg: LadderConfig,
     out: Path,
@@ -204,7 +214,7 @@ def run_ladder(
     k, n = shard
     if not (isinstance(k, int) and isinstance(n, int) and 0 <= k < n):
         raise ValueError(f"shard must be (k, n) with 0 <= k < n, got {shard!r}")
-    store = JobStore(out / "jobs")
+    store = job_store(cfg, out)
     jobs = cfg.jobs()
     mine = [(i, job_key(m, b, s), (m, b, s)) for i, (m, b, s) in enumerate(jobs) if i % n == k]
     records: dict[str, dict[str, Any]] = {}
@@ -287,8 +297,12 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
     missing = [job_key(*j) for j in cfg.jobs() if job_key(*j) not in done]
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
             "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
-            "n_jobs": len(cfg.jobs()), "missing_jobs": missing,
-            "total_wall_time": float(sum(r["wall_time"] for r in records))}  # fmt: skip
+            "n_jobs": len(cfg.jobs()), "missing_jobs": missing}  # fmt: skip
+
+
+def total_wall_time(records: list[dict[str, Any]]) -> float:
+    """[s] the summed wall time of ``records`` (written to ``timing.json``)."""
+    return float(sum(r.get("wall_time", 0.0) for r in records))
 
 
 def _ci(t: list[float] | tuple[float, float, float]) -> str:
@@ -299,6 +313,11 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
     """``ladder.json``, ``ladder.md`` and ``ladder.png``; returns the markdown."""
     det = [{k: v for k, v in r.items() if k != "wall_time"} for r in records]
     write_json_atomic(out / "ladder.json", {"summary": summary, "records": det})
+    # wall times are informative and differ run to run: their own file, never compared
+    timing = [{"method": r["method"], "budget": r["budget"], "seed": r["seed"],
+               "wall_time": r.get("wall_time")} for r in records]  # fmt: skip
+    write_json_atomic(out / "timing.json", {"total_wall_time": total_wall_time(records),
+                                            "records": timing})  # fmt: skip
     s = summary
     lines = []
     if s.get("missing_jobs"):
@@ -473,12 +492,13 @@ def main(argv: list[str] | None = None) -> int:
     # the folder belongs to one task (env kwargs, RL overrides): methods, budgets and seeds
     # may grow on a rerun, but results of another task are never mixed in
     prepare_out(args.out, {"command": "ladder", "env_kwargs": cfg.env_kwargs,
-                           "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite)  # fmt: skip
+                           "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite,
+                shard=shard)  # fmt: skip
     if not args.no_run and shard == (0, 1):  # the command that runs (or finishes) every job
         (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     if args.no_run:
-        store = JobStore(args.out / "jobs")
+        store = job_store(cfg, args.out)
         keys = [job_key(*j) for j in cfg.jobs()]
         records = [store.load(k) for k in keys if store.done(k)]
     else:
@@ -493,8 +513,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarize(records, cfg)
     print(write_outputs(records, summary, cfg, args.out))
     print(
-        f"wrote {args.out}/ (ladder.md, ladder.json, ladder.png, jobs/) in "
-        f"{time.perf_counter() - t0:.1f} s; job wall time {summary['total_wall_time']:.1f} s"
+        f"wrote {args.out}/ (ladder.md, ladder.json, timing.json, ladder.png, jobs/) in "
+        f"{time.perf_counter() - t0:.1f} s; job wall time {total_wall_time(records):.1f} s"
     )
     return 0
 

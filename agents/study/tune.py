@@ -3,7 +3,11 @@
 The task is ``--env ID`` (default ``TT3000DigitalILC-v0``, the benchmark;
 ``TT3000ILC-v0`` is the idealized continuous-time task), a variant of it ``--preset
 NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON`` (applied on top).
-Rerunning the same command into the same ``--out`` resumes it.
+Rerunning the same command into the same ``--out`` resumes it: a finished run is
+reported, an unfinished one runs again from its start (with the default SQLite study in
+``--out``), so the result equals an uninterrupted run's byte for byte. With
+``--storage URL`` the study's finished trials are kept and replayed instead (Optuna's
+samplers do not store their state, so the trials after the interruption can differ).
 """
 
 from __future__ import annotations
@@ -74,6 +78,12 @@ def _main(argv: list[str]) -> int:
         print(f"{path} holds this command's result (use --overwrite to recompute)",
               file=sys.stderr)  # fmt: skip
     else:
+        if args.method.startswith("optuna") and args.storage is None:
+            # an unfinished search restarts from its start (as compare's jobs do): the
+            # sampler's state is not in the study, so continuing it would be another
+            # search than an uninterrupted run; the folder is locked, so this is ours
+            for f in out.glob("optuna.db*"):
+                f.unlink()
         try:
             res = run_tuner(
                 args.method, args.budget, args.seed, env_kwargs, action_mode=args.action_mode,
@@ -118,7 +128,8 @@ def _interrupted(exc: BaseException) -> bool:
 
 def _interrupt_message(args: argparse.Namespace, argv: list[str]) -> int:
     kept = ("its Optuna study keeps every finished trial"
-            if args.method.startswith("optuna") else "nothing was kept")  # fmt: skip
+            if args.method.startswith("optuna") and args.storage else
+            "the run restarts from its start")  # fmt: skip
     again = shlex.join(["ilc-gym", "tune", *[a for a in argv if a != "--overwrite"]])
     print(f"ilc-gym tune: interrupted; {kept}; resume with: {again}", file=sys.stderr)
     return 130

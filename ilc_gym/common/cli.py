@@ -17,6 +17,7 @@ A user error ends with exactly one line on stderr, ``ilc-gym <cmd>: error: <opti
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import re
 import sys
@@ -24,18 +25,22 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["Parser", "UsageError", "guarded", "plain_text", "writable_dir", "writable_file"]
+from ilc_gym.common.errors import UsageError
+from ilc_gym.common.folder import held_locks, release_locks
+
+__all__ = [
+    "Parser",
+    "UsageError",
+    "guarded",
+    "plain_text",
+    "writable_dir",
+    "writable_file",
+]
 
 #: ``--debug`` anywhere in the arguments, or ILC_GYM_DEBUG=1: show tracebacks.
 DEBUG_FLAG = "--debug"
 
 
-class UsageError(ValueError):
-    """A user error: ``option`` names the command-line option, the message the fix."""
-
-    def __init__(self, option: str, message: str) -> None:
-        super().__init__(f"{option}: {message}")
-        self.option = option
 
 
 #: :role:`target` or :role:`~pkg.mod.name` (Sphinx cross-references)
@@ -108,8 +113,30 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def _disk_full(exc: BaseException) -> bool:
+    """True if ``exc`` (or what caused it) is a full disk, SQLite's included."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
+            return True
+        if "disk is full" in str(e) or "No space left on device" in str(e):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def guarded(prog: str, body: Callable[[list[str]], int], argv: list[str]) -> int:
     """Run ``body(argv)`` (``--debug`` removed) with the one error path; the exit status."""
+    held = held_locks()  # the output-folder locks the command takes end with it
+    try:
+        return _guarded(prog, body, argv)
+    finally:
+        release_locks(keep=held)
+
+
+def _guarded(prog: str, body: Callable[[list[str]], int], argv: list[str]) -> int:
     debug = DEBUG_FLAG in argv or os.environ.get("ILC_GYM_DEBUG") == "1"
     argv = [a for a in argv if a != DEBUG_FLAG]
     if debug:
@@ -128,10 +155,17 @@ def guarded(prog: str, body: Callable[[list[str]], int], argv: list[str]) -> int
         return 2
     except OSError as exc:
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        print(f"{prog}: error: cannot use{where}: {_one_line(exc.strerror or exc)}",
-              file=sys.stderr)  # fmt: skip
+        what = _one_line(exc.strerror or exc)
+        if _disk_full(exc):
+            what += "; free space and rerun the same command (finished work is kept)"
+        print(f"{prog}: error: cannot use{where}: {what}", file=sys.stderr)
         return 2
     except Exception as exc:  # a bug, not a user error: still one line
+        if _disk_full(exc):  # e.g. optuna's StorageInternalError over SQLite's "disk is full"
+            print(f"{prog}: error: the disk is full ({type(exc).__name__}: {_one_line(exc)}); "
+                  "free space and rerun the same command (finished work is kept), or choose "
+                  "another --out / --storage", file=sys.stderr)  # fmt: skip
+            return 2
         print(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)} "
               f"(rerun with {DEBUG_FLAG} for the traceback)", file=sys.stderr)  # fmt: skip
         return 1
