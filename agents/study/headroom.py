@@ -56,6 +56,7 @@ from agents.tuners.methods import RL_METHODS, make_tuner, run_tuner
 from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError
+from ilc_gym.common.folder import command_locks
 
 __all__ = [
     "DIGITAL_ID",
@@ -438,7 +439,13 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym headroom``."""
+    """Entry point of ``ilc-gym headroom``; the output-folder locks it takes end with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """The body of :func:`main`."""
     from agents.study.headroom_report import write_outputs
 
     argv = sys.argv[1:] if argv is None else list(argv)

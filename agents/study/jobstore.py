@@ -109,8 +109,8 @@ def prepare_out(
             owner = owner_of(out)
             if owner == "damaged":
                 what = f"a damaged {MANIFEST} (not the JSON ilc-gym writes)"
-                fix = (f"restore {manifest} (the command that made the folder writes it "
-                       "again when run with a fresh --out), or pass --overwrite to clear it")  # fmt: skip
+                fix = (f"restore {manifest}, or pass --overwrite to clear the folder "
+                       "(its finished jobs are lost)")  # fmt: skip
             else:
                 what = (f"results of another command (ilc-gym {owner}; see {MANIFEST})"
                         if old is not None else "files of unknown origin")  # fmt: skip

@@ -62,6 +62,7 @@ from agents.tuners.evaluate import evaluate
 from agents.tuners.methods import run_tuner
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser
+from ilc_gym.common.folder import command_locks
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -411,7 +412,13 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym ladder``."""
+    """Entry point of ``ilc-gym ladder``; the output-folder locks it takes end with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """The body of :func:`main`."""
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym ladder", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 from typing import Any
 
 from agents.tuners.presets import PRESETS, check_env_kwargs, resolve_env_kwargs
@@ -14,7 +15,20 @@ from agents.tuners.protocol import ENV_ID, EnvConfig
 from ilc_gym.cli.options import DEFAULT_ENV_ID, add_env_option
 from ilc_gym.common.cli import UsageError, writable_file
 
-__all__ = ["add_env_arguments", "check_budget", "check_storage", "env_kwargs_from_args"]
+__all__ = [
+    "add_env_arguments",
+    "check_budget",
+    "check_gains_option",
+    "check_int_option",
+    "check_real_option",
+    "check_seed_option",
+    "check_storage",
+    "env_kwargs_from_args",
+    "refuse_unless",
+]
+
+#: seeds must fit numpy's and Optuna's seeding (uint32)
+SEED_MAX = 2**32 - 1
 
 
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
@@ -117,3 +131,51 @@ def check_storage(url: str | None) -> None:
             writable_file(parsed.database, "--storage")
         except UsageError as exc:
             raise UsageError("--storage", f"SQLite file: {exc}") from None
+
+
+def check_int_option(
+    value: int | None, option: str, low: int | None = None, high: int | None = None,
+    *, why: str = "",
+) -> None:  # fmt: skip
+    """Refuse an integer option outside [low, high] (None: no bound), naming it."""
+    if value is None:
+        return
+    values = value if isinstance(value, list) else [value]
+    for v in values:
+        if (low is not None and v < low) or (high is not None and v > high):
+            rng = (f">= {low}" if high is None else f"<= {high}" if low is None
+                   else f"in [{low}, {high}]")  # fmt: skip
+            raise UsageError(option, f"must be {rng}{f' ({why})' if why else ''}, got {v}")
+
+
+def check_seed_option(value: int | list[int] | None, option: str = "--seed") -> None:
+    """Refuse a seed below 0 or above 2**32 - 1 (numpy's and Optuna's seeds)."""
+    check_int_option(value, option, 0, SEED_MAX, why="seeds are unsigned 32-bit integers")
+
+
+def check_real_option(
+    value: float | list[float] | None, option: str, low: float = -math.inf,
+    high: float = math.inf, *, low_open: bool = False,
+) -> None:  # fmt: skip
+    """Refuse a real option that is not finite or outside [low, high], naming it."""
+    if value is None:
+        return
+    for v in value if isinstance(value, list) else [value]:
+        bad = not math.isfinite(v) or v > high or (v <= low if low_open else v < low)
+        if bad:
+            lo = "(" if low_open else "["
+            raise UsageError(option, f"must be a finite number in {lo}{low:g}, {high:g}], got {v}")
+
+
+def check_gains_option(gains: list[float], option: str, g_max: float) -> None:
+    """Refuse gains that are not finite or leave the env's gain box [0, g_max]."""
+    for g in gains:
+        if not math.isfinite(g) or not 0 <= g <= g_max:
+            raise UsageError(option, f"gains must be finite and in [0, {g_max:g}] (the env's "
+                             f"g_max), got {gains}")  # fmt: skip
+
+
+def refuse_unless(given: bool, option: str, condition: bool, needs: str) -> None:
+    """Refuse ``option`` when it was given but would be ignored (``condition`` False)."""
+    if given and not condition:
+        raise UsageError(option, f"only applies {needs}; drop it")

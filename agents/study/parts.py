@@ -31,6 +31,7 @@ from pathlib import Path
 
 from agents.study.jobstore import atomic_write_text
 from ilc_gym.common.cli import Parser
+from ilc_gym.common.folder import command_locks, lock_folder
 from ilc_gym.envs.registration import DIGITAL_ENV_ID, ENV_ID
 
 __all__ = ["PARTS", "Part", "index", "main", "mark_finished", "run_part", "state"]
@@ -302,7 +303,13 @@ def index(root: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym study``."""
+    """Entry point of ``ilc-gym study``; the output-folder locks it takes end with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """The body of :func:`main`."""
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym study", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -316,6 +323,8 @@ def main(argv: list[str] | None = None) -> int:
         help="folder that holds the parts' folders (default experiments/results)",
     )
     args = p.parse_args(argv)
+    if args.action != "list":  # run and index write under --root: one study at a time
+        lock_folder(args.root, "--root", command="study")
     if args.action == "list":
         for name, part in PARTS.items():
             print(f"{name:<16} {state(name, args.root):<13} {part.what}")

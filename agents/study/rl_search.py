@@ -65,6 +65,7 @@ from agents.study.jobstore import atomic_write_text, prepare_out
 from agents.study.options import add_env_arguments, env_kwargs_from_args
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser
+from ilc_gym.common.folder import command_locks
 
 __all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
 
@@ -233,7 +234,13 @@ def search(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym rl-search``."""
+    """Entry point of ``ilc-gym rl-search``; the output-folder locks it takes end with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """The body of :func:`main`."""
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym rl-search", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip

@@ -26,11 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from agents.study.jobstore import atomic_write_text
-from agents.study.options import add_env_arguments, env_kwargs_from_args
+from agents.study.jobstore import atomic_write_text, check_out_dir
+from agents.study.options import (
+    add_env_arguments,
+    check_gains_option,
+    check_int_option,
+    env_kwargs_from_args,
+)
 from agents.tuners.budget import make_vec, replay
 from agents.tuners.protocol import ENV_ID, EnvConfig, task_constants
 from ilc_gym.common.cli import Parser
+from ilc_gym.common.folder import claim_folder, command_locks
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 
 __all__ = ["FACTORS", "constant_gain_returns", "main", "sensitivity_table"]
@@ -128,6 +134,12 @@ def _markdown(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ilc-gym sensitivity``; the output-folder locks it takes end with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
     p = Parser(
         prog="ilc-gym sensitivity",
         description="Return at given gains, each gain scaled by 1/4 .. 4, the corner and the "
@@ -137,11 +149,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=16, help="episodes (seeds 0 .. N-1)")
     add_env_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into an --out that holds another command's results")  # fmt: skip
     a = p.parse_args(argv)
-    if a.seeds < 2:
-        p.error("--seeds must be >= 2 (a standard error needs two episodes)")
+    check_int_option(a.seeds, "--seeds", 2, 100_000,
+                     why="a standard error needs two episodes")  # fmt: skip
     env_kwargs = env_kwargs_from_args(p, a)
     env_id = env_kwargs.pop("env_id", ENV_ID)  # the files record the env and its kwargs apart
+    cfg = EnvConfig.from_env_kwargs({**env_kwargs, "env_id": env_id})
+    g_max = task_constants(cfg)[0].g_max
+    check_gains_option(a.gains, "--gains", g_max)
+    check_out_dir(a.out)  # before the computation, not after it
+    claim_folder(a.out, "--out", "sensitivity", overwrite=a.overwrite)
     rows = sensitivity_table(env_id, tuple(a.gains), list(range(a.seeds)), env_kwargs)
     a.out.mkdir(parents=True, exist_ok=True)
     payload = {"env_id": env_id, "env_kwargs": env_kwargs, "seeds": a.seeds, "rows": rows}

@@ -31,6 +31,7 @@ from ilc_gym.bench.digital import bench_digital
 from ilc_gym.bench.env import bench_env
 from ilc_gym.bench.simulator import BenchConfig, bench_simulator
 from ilc_gym.common.cli import Parser, UsageError, writable_file
+from ilc_gym.common.folder import check_not_owned
 
 __all__ = ["main"]
 
@@ -51,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-env", action="store_true", help="skip the env-layer benchmark")
     parser.add_argument("--digital", action="store_true", help="also the sampled-data task")
     parser.add_argument("--json", default=None, help="also write the numbers to this file")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="allow --json in another command's results folder")  # fmt: skip
     ns = parser.parse_args(argv)
     for option, value, low in (("--n-samples", ns.n_samples, 11), ("--n-trials", ns.n_trials, 1),
                                ("--batch", ns.batch, 1), ("--repeats", ns.repeats, 1),
@@ -58,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         if value < low:
             raise UsageError(option, f"must be >= {low}, got {value}")
     if ns.json is not None:
-        writable_file(ns.json, "--json")  # before the benchmark, not after it
+        writable_file(ns.json, "--json")
+        check_not_owned(ns.json, "--json", "bench", overwrite=ns.overwrite, file=True)
     cfg = BenchConfig(
         n_samples=ns.n_samples, n_trials=ns.n_trials, batch=ns.batch, repeats=ns.repeats,
         reference_trials=ns.reference_trials, friction=ns.friction, probe=ns.probe,

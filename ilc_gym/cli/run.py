@@ -8,6 +8,7 @@ import gymnasium as gym
 
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError, writable_file
+from ilc_gym.common.folder import check_not_owned
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 from ilc_gym.physics.model import FRICTION_MODELS
 from ilc_gym.sim.simulator import OPERATOR_POINTS, ILCSimulator
@@ -52,9 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     ):  # fmt: skip
         parser.add_argument(option, default=None, **kw)  # None: the env's own setting
     parser.add_argument("--json", default=None, help="also write the result to this file")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="allow --json in another command's results folder")  # fmt: skip
     ns = parser.parse_args(argv)
     if ns.json is not None:
-        writable_file(ns.json, "--json")  # before the computation, so nothing is lost
+        writable_file(ns.json, "--json")
+        check_not_owned(ns.json, "--json", "run", overwrite=ns.overwrite, file=True)
     given = {"friction": ns.friction, "friction_eps": ns.friction_eps,
              "n_samples": ns.n_samples, "operator": ns.operator}  # fmt: skip
     try:

@@ -41,8 +41,6 @@ __all__ = [
 DEBUG_FLAG = "--debug"
 
 
-
-
 #: :role:`target` or :role:`~pkg.mod.name` (Sphinx cross-references)
 _ROLE = re.compile(r":[a-z]+:`(~?)([^`<]*?)(?:\s*<[^`>]*>)?`")
 #: **strong** and *emphasis*, only where the stars hug a word (not "B * horizon")

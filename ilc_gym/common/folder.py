@@ -28,6 +28,7 @@ import os
 import socket
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,8 @@ __all__ = [
     "OutputError",
     "atomic_write_text",
     "check_not_owned",
+    "claim_folder",
+    "command_locks",
     "file_mode",
     "held_locks",
     "lock_folder",
@@ -131,8 +134,7 @@ def lock_folder(
         what = f" ({h['command']})" if h.get("command") else ""
         raise FolderBusy(
             option,
-            f"{folder} is in use by {who}{what}; wait for it to finish, or choose another "
-            f"{option}",
+            f"{folder} is in use by {who}{what}; wait for it to finish, or choose another {option}",
         ) from None
     old = _read_holder(path)
     if old.get("host") == _host() and old.get("pid") not in (None, os.getpid()):
@@ -147,6 +149,16 @@ def lock_folder(
         pass  # the flock alone is the lock; the record only names the holder
     _HELD[path] = fd
     return path.parent
+
+
+@contextlib.contextmanager
+def command_locks() -> Iterator[None]:
+    """Release, on leaving, the locks taken inside (those held before are kept)."""
+    held = held_locks()
+    try:
+        yield
+    finally:
+        release_locks(keep=held)
 
 
 def release_locks(keep: set[Path] | None = None) -> None:
@@ -274,3 +286,9 @@ def atomic_write_text(path: str | Path, text: str, option: str = "--out") -> Pat
         raise
     return path
 
+
+def claim_folder(folder: str | Path, option: str, command: str, *, overwrite: bool) -> Path:
+    """For a command without a manifest of its own (sensitivity, reproduce): refuse a
+    folder another command owns (:func:`check_not_owned`) and hold its lock."""
+    check_not_owned(folder, option, command, overwrite=overwrite)
+    return lock_folder(folder, option, command=command)

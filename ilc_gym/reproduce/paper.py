@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ilc_gym.common.cli import Parser, writable_dir, writable_file
+from ilc_gym.common.folder import atomic_write_text, claim_folder, command_locks
 from ilc_gym.common.monotone import is_monotone
 from ilc_gym.envs.reward import RewardConfig
 from ilc_gym.physics.model import convergence_condition
@@ -391,6 +392,12 @@ DEFAULT_REPORT = Path("experiments/results/paper_reproduction.md")
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``ilc-gym reproduce``; the lock of ``--out`` it takes ends with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
     """``ilc-gym reproduce``: figures, summary.json and report; or ``--check``."""
     p = Parser(
         prog="ilc-gym reproduce",
@@ -420,8 +427,12 @@ def main(argv: list[str] | None = None) -> int:
         "report's tables render from it; exit 1 on a mismatch",
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into an --out that holds another command's results")  # fmt: skip
     a = p.parse_args(argv)
     writable_dir(a.out, "--out")  # before the computation, not after it
+    if not a.check:  # --check only reads
+        claim_folder(a.out, "--out", "reproduce", overwrite=a.overwrite)
     writable_file(a.report, "--report")
     variants = tuple(VARIANTS) if not a.variant else tuple(dict.fromkeys(a.variant))
     progress = not a.quiet
@@ -437,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
     readings = () if a.no_readings else tuple(READINGS)
     summary, curves = compute(variants, readings, progress=progress)
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(a.out / "summary.json", json.dumps(summary, indent=1) + "\n")
     if not a.no_plots:
         plotted = tuple(v for v in variants if v in PLOTTED)
         plot_all(
