@@ -162,7 +162,7 @@ def test_a_rerun_study_resumes_without_simulating_again(tmp_path):
     assert c.trials_spent == 50 and c.extra["study_name"] != a.extra["study_name"]
 
 
-def test_a_killed_tune_resumes_and_the_budget_holds(tmp_path):
+def test_a_killed_tune_reruns_its_search_and_the_budget_holds(tmp_path):
     out = tmp_path / "tune"
     argv = _cli("tune", "--method", "optuna-tpe", "--budget", "300", "--seed", "0",
                 *V0, "--env-kwargs", json.dumps(ENV), "--out", str(out))  # fmt: skip
@@ -183,13 +183,11 @@ def test_a_killed_tune_resumes_and_the_budget_holds(tmp_path):
     assert 5 <= before.get("COMPLETE", 0) < 30
     resumed = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=False)
     assert resumed.returncode == 0, resumed.stderr
-    after = _trials(db)
-    charged = after.get("COMPLETE", 0) + after.get("FAIL", 0)
-    assert charged == 30  # budget 300 / horizon 10, across the kill
-    assert after.get("FAIL", 0) == before.get("RUNNING", 0)  # stale trials failed, re-run
+    # the unfinished search ran again from its start (its sampler state is not in the
+    # study, so continuing it would be another search than an uninterrupted run)
+    assert _trials(db) == {"COMPLETE": 30}  # budget 300 / horizon 10
     res = json.loads((out / "optuna-tpe__seed0.json").read_text())
-    assert res["trials_spent"] == 300 and len(res["log"]) == after["COMPLETE"]
-    assert "RUNNING" not in after
+    assert res["trials_spent"] == 300 and len(res["log"]) == 30
 
 
 def test_two_concurrent_tunes_on_one_sqlite_storage_never_lose_trials(tmp_path):

@@ -75,6 +75,7 @@ def _main(argv: list[str]) -> int:
     path = out / f"{_result_name(args.method, args.action_mode)}__seed{args.seed}.json"
     if resumed and path.is_file():  # finished before: report it, compute nothing
         res = TuningResult.load(path)
+        res.wall_time = _timing(out)
         print(f"{path} holds this command's result (use --overwrite to recompute)",
               file=sys.stderr)  # fmt: skip
     else:
@@ -98,7 +99,13 @@ def _main(argv: list[str]) -> int:
             return _interrupt_message(args, argv)
         except KeyboardInterrupt:
             return _interrupt_message(args, argv)
-        atomic_write_text(path, json.dumps(res.to_dict(), indent=1))  # before anything else
+        if args.storage is None and isinstance(res.extra.get("storage"), str):
+            # the folder's own study, named relative to it (as compare's jobs do)
+            res.extra["storage"] = res.extra["storage"].replace(str(out.resolve()), "<out>")
+        # before anything else; no wall time in it (informative, differs run to run; it
+        # goes to timing.json), so a resumed run's file equals an uninterrupted run's
+        atomic_write_text(path, json.dumps(res.to_dict(include_wall_time=False), indent=1))
+        atomic_write_text(out / "timing.json", json.dumps({"wall_time": res.wall_time}) + "\n")
     ev = evaluate(res, env_kwargs)
     g = ev["gains"] if not res.is_schedule else ev["gains"][-1]
     print(f"{res.method} seed {args.seed}: gains {[round(x, 4) for x in g]}"
@@ -107,6 +114,14 @@ def _main(argv: list[str]) -> int:
           f"{ev['monotone_tol']}, return {ev['episode_return']:.2f}, trials {res.trials_spent}"
           f"/{args.budget}, wall {res.wall_time:.1f} s -> {path}")  # fmt: skip
     return 0
+
+
+def _timing(out: Path) -> float:
+    """[s] the wall time in ``out/timing.json`` (NaN if missing or unreadable)."""
+    try:
+        return float(json.loads((out / "timing.json").read_text())["wall_time"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return float("nan")
 
 
 def _result_name(method: str, action_mode: str) -> str:
