@@ -209,7 +209,8 @@ def test_the_committed_results_folders_still_resume(command):
             def describe(key, cfg=cfg):
                 m, b, s = key.split("__")
                 return {"method": m, "budget": int(b[1:]), "seed": int(s[1:]),
-                        "env_kwargs": cfg["env_kwargs"], "rl_overrides": cfg["rl_overrides"]}  # fmt: skip
+                        "env_kwargs": cfg["env_kwargs"],
+                        "rl_overrides": cfg["rl_overrides"]}  # fmt: skip
 
             store = JobStore(out / "jobs", describe=describe)
         else:
@@ -217,7 +218,7 @@ def test_the_committed_results_folders_still_resume(command):
         files = sorted((out / "jobs").glob("*.json"))
         assert files
         for f in files:
-            data, why = store._check(f.stem, f.read_text())
+            _, why = store._check(f.stem, f.read_text())
             assert why is None, f"{f}: {why}"
 
 
@@ -266,7 +267,8 @@ def test_an_interrupted_tune_resumes_to_the_uninterrupted_files(method, tmp_path
 
 def test_two_ladders_write_byte_identical_ladder_json(tmp_path):
     argv = ["--methods", "heuristic", "grid", "--budgets", "10", "20", "--seeds", "2",
-            "--seeds-large", "1", "--small-max", "10", *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+            "--seeds-large", "1", "--small-max", "10", *V0,
+            "--env-kwargs", json.dumps(ENV)]  # fmt: skip
     a, b = tmp_path / "a", tmp_path / "b"
     assert ladder_main([*argv, "--out", str(a)]) == 0
     assert ladder_main([*argv, "--out", str(b)]) == 0
@@ -326,7 +328,7 @@ def test_sensitivity_takes_the_lock_and_overwrite_lets_it_in(tmp_path, capsys, r
         (errno.ENOSPC, "no space left on device"),
         (errno.EROFS, "read-only file system"),
         (errno.EACCES, "permission denied"),
-    ],  # fmt: skip
+    ],
 )
 def test_a_full_disk_or_a_read_only_folder_names_the_file_and_the_option(
     code, words, tmp_path, monkeypatch, capsys
