@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ilc_gym.common.validate import check_range
+from ilc_gym.common.validate import ParameterTypeError, check_range, real_array
 
 __all__ = ["GAIN_NAMES", "PAPER_GAINS", "GainSpace", "validate_gains", "validate_schedule"]
 
@@ -46,9 +46,9 @@ def validate_gains(gains: object, *, parameter: str = "gains") -> np.ndarray:
 def validate_schedule(schedule: object, n_trials: int, *, parameter: str = "gains") -> np.ndarray:
     """Gains for every trial: (4,) is broadcast, (n_trials, 4) is a per-trial schedule."""
     try:
-        g = np.asarray(schedule, dtype=np.float64)
+        g = real_array(schedule, parameter)
     except (TypeError, ValueError):
-        raise ValueError(
+        raise ParameterTypeError(
             f"{parameter} must be 4 numbers (Kp, Kv, Lp, Lv) or an (n_trials, 4) schedule, "
             f"got {schedule!r}"
         ) from None

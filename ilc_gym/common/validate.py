@@ -33,6 +33,7 @@ __all__ = [
     "check_mapping_keys",
     "check_range",
     "check_real",
+    "real_array",
     "finite_array",
     "is_number",
 ]
@@ -135,6 +136,26 @@ def finite_array(
         lo = "(" if low_open else "["
         raise ValueError(f"{name} must lie in {lo}{low:g}, {high:g}], got {a.tolist()}")
     return a
+
+
+def real_array(value: object, name: str) -> np.ndarray:
+    """``value`` as a float64 array of real numbers (any shape), else
+    :class:`ParameterTypeError` naming ``name``.
+
+    Bools, complex numbers, strings, bytes and objects are refused (numpy would cast a
+    bool to 0/1, drop an imaginary part, or parse ``"1"`` as 1.0); finiteness and shape
+    are the caller's.
+    """
+    if isinstance(value, (str, bytes, dict)):
+        raise ParameterTypeError(f"{name} must be real numbers, got {value!r}")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raw = None
+    if raw is None or raw.dtype.kind not in "iuf":
+        raise ParameterTypeError(f"{name} must be real numbers (not bools, complex numbers "
+                                 f"or strings), got {value!r}")  # fmt: skip
+    return np.asarray(raw, dtype=np.float64)
 
 
 def check_mapping_keys(value: object, name: str, known: tuple[str, ...]) -> dict[str, Any]:

@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from ilc_gym.common.validate import real_array
 from ilc_gym.envs.core import (
     ACTION_MODES,
     DEFAULT_BUDGET,
@@ -327,7 +328,7 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
             raise ResetNeeded("call reset() before step() (at the start and after an episode end)")
-        a = np.asarray(action, dtype=np.float64)
+        a = real_array(action, "action")
         if a.shape != (4,):
             raise ValueError(f"action must have shape (4,) (Kp, Kv, Lp, Lv), got {a.shape}")
         if not np.isfinite(a).all():

@@ -49,7 +49,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ilc_gym.common.validate import check_int
+from ilc_gym.common.validate import check_int, real_array
 from ilc_gym.envs.core import OBS_DIM, OBS_HIGH, OBS_LOW, EnvCore
 from ilc_gym.envs.ilc_env import render_frame
 
@@ -284,7 +284,7 @@ class TT3000ILCVectorEnv(VectorEnv):
         resetting = self._autoreset if self.autoreset_mode is AutoresetMode.NEXT_STEP else None
         if resetting is not None and not resetting.any():
             resetting = None
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_array(actions, "actions")
         if a.shape != (nb, 4):
             raise ValueError(f"actions must have shape ({nb}, 4), got {a.shape}")
         if not np.isfinite(a).all():

@@ -64,6 +64,23 @@ class ManipulatorModel(Protocol):
     def kernel_params(self) -> np.ndarray: ...
 
 
+
+def check_kernel_params(vectors: np.ndarray, name: str) -> None:
+    """Refuse kernel parameter vectors (rows of :data:`N_KERNEL_PARAMS`) that no
+    :class:`Planar2LinkModel` gives: lumped parameters that are not a valid
+    :class:`~ilc_gym.physics.params.ArmParams`, a friction code other than 0 (sign) or 1
+    (tanh), a tanh width out of range, a Coulomb-argument flag other than 0 or 1."""
+    for i, row in enumerate(np.asarray(vectors, dtype=np.float64).reshape(-1, N_KERNEL_PARAMS)):
+        try:
+            ArmParams(*row[:9].tolist())
+            if row[9] not in (0.0, 1.0) or row[11] not in (0.0, 1.0):
+                raise ValueError("entries 9 (friction: 0 sign, 1 tanh) and 11 (Coulomb "
+                                 "argument: 0 velocity, 1 position) must be 0 or 1")  # fmt: skip
+            if row[9] == 1.0:
+                check_range(float(row[10]), "friction_eps")
+        except ValueError as exc:
+            raise ValueError(f"{name}[{i}]: not the parameters of an arm model ({exc})") from None
+
 @dataclass(frozen=True)
 class Planar2LinkModel:
     """A planar 2-link arm (TT3000 SCARA when gravity is zero), eqs. (6)-(8).

@@ -15,6 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ilc_gym.common.validate import ParameterTypeError, is_number
+
+#: bound on |every lumped parameter| (the TT3000's are below 10): keeps A(q)'s
+#: determinant and the kernel's arithmetic finite
+PARAM_MAX = 1e6
+
 __all__ = [
     "TT3000_ESTIMATED",
     "TT3000_STANDARD",
@@ -53,8 +59,12 @@ class ArmParams:
             if f.name == "name":
                 continue
             v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"ArmParams.{f.name} must be a finite number, got {v!r}")
+            if not is_number(v):
+                raise ParameterTypeError(f"ArmParams.{f.name} must be a real number (not a "
+                                         f"bool or a string), got {v!r}")  # fmt: skip
+            if not math.isfinite(v) or abs(v) > PARAM_MAX:
+                raise ValueError(f"ArmParams.{f.name} must be finite, |value| <= "
+                                 f"{PARAM_MAX:g}, got {v!r}")  # fmt: skip
         for f in ("alpha", "chi"):
             if getattr(self, f) <= 0:
                 raise ValueError(f"ArmParams.{f} must be > 0, got {getattr(self, f)}")

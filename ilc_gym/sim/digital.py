@@ -46,7 +46,7 @@ from typing import ClassVar
 import numpy as np
 
 from ilc_gym.common.gains import validate_gains, validate_schedule
-from ilc_gym.common.validate import check_int, check_real, finite_array
+from ilc_gym.common.validate import check_bool, check_int, check_real, finite_array
 from ilc_gym.physics.trajectory import get_trajectory
 from ilc_gym.sim import digital_kernel, kernel
 from ilc_gym.sim.learning_run import LearningRun
@@ -187,6 +187,7 @@ class DigitalSimulator(ILCSimulator):
         """
         n_trials = check_int(n_trials, "n_trials", 1)
         schedule = validate_schedule(gains, n_trials)
+        record = check_bool(record, "record")
         lr = LearningRun(self, 1)
         lr.offset[0] = finite_array(encoder_offset, (2,), "encoder_offset")
         if u0 is not None:

@@ -17,12 +17,19 @@ from ilc_gym.common.monotone import is_monotone
 from ilc_gym.common.validate import (
     JOINT_LIMIT_MAX,
     TORQUE_MAX,
+    check_bool,
     check_choice,
     check_int,
     check_range,
     finite_array,
+    real_array,
 )
-from ilc_gym.physics.model import N_KERNEL_PARAMS, Planar2LinkModel, make_model
+from ilc_gym.physics.model import (
+    N_KERNEL_PARAMS,
+    Planar2LinkModel,
+    check_kernel_params,
+    make_model,
+)
 from ilc_gym.physics.params import ArmParams
 from ilc_gym.physics.trajectory import DesiredTrajectory, get_trajectory
 from ilc_gym.sim import kernel
@@ -293,6 +300,7 @@ class ILCSimulator:
         """
         n_trials = check_int(n_trials, "n_trials", 1, MAX_TRIALS)
         schedule = validate_schedule(gains, n_trials)
+        record = check_bool(record, "record")
         u0 = self._check_u(u0, "u0")
         e_out = np.zeros((n_trials, kernel.N_STATS))
         q_hist = np.zeros((n_trials if record else 1, self.n_samples, 4))
@@ -393,7 +401,9 @@ class ILCSimulator:
     def _per_run(vecs: np.ndarray | None, default: np.ndarray, nb: int, name: str) -> np.ndarray:
         if vecs is None:
             return np.ascontiguousarray(np.broadcast_to(default, (nb, default.size)))
-        v = np.ascontiguousarray(vecs, dtype=np.float64)
+        v = np.ascontiguousarray(real_array(vecs, name))
         if v.shape != (nb, default.size) or not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} must be finite with shape ({nb}, {default.size})")
+            raise ValueError(f"{name} must be finite with shape ({nb}, {default.size}), got "
+                             f"shape {v.shape}")  # fmt: skip
+        check_kernel_params(v, name)
         return v
