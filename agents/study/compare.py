@@ -64,11 +64,20 @@ from agents.study.jobstore import (
     check_tuned_result,
     prepare_out,
 )
-from agents.study.options import add_env_arguments, check_budget, env_kwargs_from_args
+from agents.study.options import (
+    add_env_arguments,
+    check_budget,
+    check_executor_options,
+    check_int_option,
+    check_seed_option,
+    env_kwargs_from_args,
+    refuse_unless,
+)
 from agents.tuners.hyperparams import tuned_algo
 from agents.tuners.methods import RL_METHODS
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
+from ilc_gym.common.folder import check_not_owned, lock_folder
 
 __all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
            "run_comparison"]  # fmt: skip
@@ -402,14 +411,13 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str]) -> int:
     p = _parser()
     args = p.parse_args(argv)
-    if args.n_draws < 1:
-        raise UsageError("--n-draws", f"must be >= 1, got {args.n_draws}")
+    check_int_option(args.n_draws, "--n-draws", 1, 100_000)
     if any(not (0 < s < 1) for s in args.spreads):
         raise UsageError("--spreads", f"must lie in (0, 1), got {args.spreads}")
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers", f"must be >= 1, got {args.workers}")
-    if args.address is not None and args.executor != "ray":
-        raise UsageError("--address", "only applies to --executor ray")
+    check_executor_options(args)
+    refuse_unless(args.closed_loop, "--closed-loop",
+                  args.generalize or args.generalize_from is not None,
+                  "with --generalize or --generalize-from")  # fmt: skip
     if args.executor == "ray" and importlib.util.find_spec("ray") is None:
         raise UsageError("--executor", "ray needs Ray: pip install 'ilc-gym[ray]'")
     out = check_out_dir(args.out)
@@ -417,7 +425,8 @@ def _main(argv: list[str]) -> int:
         t0 = time.perf_counter()
         if not (args.generalize_from / "results.json").is_file():
             raise UsageError("--generalize-from", f"{args.generalize_from} has no results.json")
-        out.mkdir(parents=True, exist_ok=True)
+        check_not_owned(out, "--out", "compare")
+        lock_folder(out, command="compare --generalize-from")
         atomic_write_text(out / "command.txt", "ilc-gym compare " + shlex.join(argv) + "\n")
         try:
             table = generalize_from(
@@ -436,12 +445,10 @@ def _main(argv: list[str]) -> int:
     seeds = list(dict.fromkeys(args.seeds if args.seeds is not None else preset["seeds"]))
     if budget < 1:
         raise UsageError("--budget", f"must be >= 1, got {budget}")
-    if any(s < 0 for s in seeds):
-        raise UsageError("--seeds", f"must be integers >= 0, got {seeds}")
+    check_seed_option(seeds, "--seeds")
     env_kwargs = env_kwargs_from_args(p, args)
     check_budget(methods, budget, env_kwargs)
-    if args.rl_net_arch is not None and any(n < 1 for n in args.rl_net_arch):
-        raise UsageError("--rl-net-arch", f"layer sizes must be >= 1, got {args.rl_net_arch}")
+    check_int_option(args.rl_net_arch, "--rl-net-arch", 1, 65536)
     overrides = (
         None if args.rl_net_arch is None else {"policy_kwargs": {"net_arch": args.rl_net_arch}}
     )

@@ -293,7 +293,18 @@ def load_results(results_dir: str | Path, methods: list[str] | None = None) -> l
     path = Path(results_dir) / "results.json"
     if not path.exists():
         raise ValueError(f"results_dir: no results.json in {results_dir}")
-    rows = json.loads(path.read_text())
+    try:
+        rows = json.loads(path.read_text())
+    except (ValueError, RecursionError) as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+    keys = {"method", "seed", "result", "eval"}
+    if (
+        not isinstance(rows, list)
+        or not rows
+        or not all(isinstance(r, dict) and keys <= set(r) for r in rows)
+    ):
+        raise ValueError(f"{path} holds no comparison results (a non-empty list of rows with "
+                         f"{sorted(keys)}, as ilc-gym compare writes)")  # fmt: skip
     if methods is not None:
         unknown = sorted(set(methods) - {r["method"] for r in rows})
         if unknown:

@@ -57,11 +57,18 @@ from agents.study import stats
 from agents.study.compare import ALL_METHODS, METHOD_CHOICES
 from agents.study.executors import EXECUTORS, run_jobs
 from agents.study.jobstore import JobStore, check_tuned_result, prepare_out, write_json_atomic
-from agents.study.options import add_env_arguments, env_kwargs_from_args
+from agents.study.options import (
+    add_env_arguments,
+    check_budget,
+    check_executor_options,
+    check_int_option,
+    check_real_option,
+    env_kwargs_from_args,
+)
 from agents.tuners.evaluate import evaluate
 from agents.tuners.methods import run_tuner
 from agents.tuners.protocol import EnvConfig
-from ilc_gym.common.cli import Parser
+from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
 
 __all__ = [
@@ -479,8 +486,13 @@ def _main(argv: list[str] | None = None) -> int:
             raise ValueError
     except ValueError:
         p.error(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}")
-    if min(args.budgets) < 1 or min(args.seeds, args.seeds_large) < 1 or args.margin < 0:
-        p.error("--budgets and --seeds must be >= 1, --margin >= 0")
+    check_int_option(args.budgets, "--budgets", 1)
+    check_int_option(args.seeds, "--seeds", 1, 100_000)
+    check_int_option(args.seeds_large, "--seeds-large", 1, 100_000)
+    check_int_option(args.small_max, "--small-max", 1)
+    check_real_option(args.margin, "--margin", 0.0)
+    check_int_option(args.rl_net_arch, "--rl-net-arch", 1, 65536)
+    check_executor_options(args)
     caps = dict(DEFAULT_MAX_BUDGET)
     if args.max_budget is not None:
         caps = {}
@@ -489,6 +501,11 @@ def _main(argv: list[str] | None = None) -> int:
             if name not in METHOD_CHOICES or not n.isdigit() or int(n) < 1:
                 p.error(f"--max-budget takes METHOD=N with a method id and N >= 1, got {item!r}")
             caps[name] = int(n)
+    for m in dict.fromkeys(args.methods):
+        if m in caps and caps[m] < min(args.budgets):
+            raise UsageError("--max-budget", f"{m}={caps[m]} is below every --budgets value "
+                             f"(smallest {min(args.budgets)}): {m} would run nothing; raise "
+                             "it or drop the method")  # fmt: skip
     cfg = LadderConfig(
         methods=list(dict.fromkeys(args.methods)), budgets=sorted(set(args.budgets)),
         seeds=args.seeds, seeds_large=args.seeds_large, small_max=args.small_max,
@@ -496,6 +513,8 @@ def _main(argv: list[str] | None = None) -> int:
         rl_overrides=None if args.rl_net_arch is None
         else {"policy_kwargs": {"net_arch": args.rl_net_arch}}, max_budget=caps,
     )  # fmt: skip
+    for m in cfg.methods:  # every budget a method runs at must hold one learning run
+        check_budget([m], min(cfg.budgets_of(m)), cfg.env_kwargs, "--budgets")
     # the folder belongs to one task (env kwargs, RL overrides): methods, budgets and seeds
     # may grow on a rerun, but results of another task are never mixed in
     prepare_out(args.out, {"command": "ladder", "env_kwargs": cfg.env_kwargs,

@@ -18,6 +18,7 @@ from ilc_gym.common.cli import UsageError, writable_file
 __all__ = [
     "add_env_arguments",
     "check_budget",
+    "check_executor_options",
     "check_gains_option",
     "check_int_option",
     "check_real_option",
@@ -53,6 +54,8 @@ def _json_object(text: str) -> dict[str, Any]:
         extra = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UsageError("--env-kwargs", f"not valid JSON ({exc})") from None
+    except RecursionError:
+        raise UsageError("--env-kwargs", "nested too deeply") from None
     if not isinstance(extra, dict):
         raise UsageError("--env-kwargs", f"must be a JSON object, got {type(extra).__name__}")
     if "env_id" in extra:
@@ -91,22 +94,32 @@ def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -
     try:
         kw = resolve_env_kwargs(None, kw)
         check_env_kwargs(kw)
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, ArithmeticError, RecursionError) as exc:
         option = "--preset" if args.preset and not extra else "--env-kwargs"
         raise UsageError(option, f"on {env}: {exc}") from None
     return kw
 
 
-def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) -> None:
-    """Refuse a budget below one learning run (one episode) for a method that needs one."""
+def check_budget(
+    methods: list[str], budget: int, env_kwargs: dict[str, Any], option: str = "--budget"
+) -> None:
+    """Refuse a budget below one learning run (one episode) for a method that needs one,
+    and one that leaves an RL method no training step besides its evaluation episode."""
     horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
     runs = [m for m in methods if m.removesuffix("-inc") in ("heuristic", "grid")
             or m.startswith("optuna")]  # fmt: skip
     if runs and budget < horizon:
         raise UsageError(
-            "--budget",
+            option,
             f"{budget} is below one learning run of {horizon} trials (the env's budget), "
-            f"which {', '.join(runs)} need; give --budget >= {horizon}",
+            f"which {', '.join(runs)} need; give {option} >= {horizon}",
+        )
+    rl = [m for m in methods if m.split("-")[0] in ("ppo", "sac", "td3")]
+    if rl and budget <= horizon:
+        raise UsageError(
+            option,
+            f"{budget} leaves {', '.join(rl)} no training step besides the {horizon}-trial "
+            f"evaluation episode; give {option} > {horizon}",
         )
 
 
@@ -179,3 +192,12 @@ def refuse_unless(given: bool, option: str, condition: bool, needs: str) -> None
     """Refuse ``option`` when it was given but would be ignored (``condition`` False)."""
     if given and not condition:
         raise UsageError(option, f"only applies {needs}; drop it")
+
+
+def check_executor_options(args: argparse.Namespace) -> None:
+    """``--workers`` (>= 1, process or ray only) and ``--address`` (ray only)."""
+    check_int_option(args.workers, "--workers", 1, 4096)
+    refuse_unless(args.workers is not None, "--workers", args.executor != "local",
+                  "with --executor process or ray (local runs one job at a time)")  # fmt: skip
+    refuse_unless(args.address is not None, "--address", args.executor == "ray",
+                  "with --executor ray")  # fmt: skip

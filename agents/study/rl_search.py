@@ -52,6 +52,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import shlex
 import sys
 import time
@@ -62,9 +63,15 @@ import numpy as np
 import yaml
 
 from agents.study.jobstore import atomic_write_text, prepare_out
-from agents.study.options import add_env_arguments, env_kwargs_from_args
+from agents.study.options import (
+    add_env_arguments,
+    check_budget,
+    check_int_option,
+    check_seed_option,
+    env_kwargs_from_args,
+)
 from agents.tuners.protocol import EnvConfig
-from ilc_gym.common.cli import Parser
+from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
 
 __all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
@@ -132,6 +139,10 @@ def _plain(x: Any) -> Any:
     return x
 
 
+class NoTrialCompleted(RuntimeError):
+    """Every trial of the search was pruned (SB3 refused each combination)."""
+
+
 def search(
     algo: str,
     *,
@@ -193,10 +204,18 @@ def search(
     done = sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
     t0 = time.perf_counter()
     if n_trials > done:
-        study.optimize(objective, n_trials=n_trials - done)
+        # a trial that fails is reported by the CLI in one line (exit 2 or 1), not by
+        # Optuna's warning with the trial's traceback (ILC_GYM_DEBUG=1 / --debug keep it)
+        quiet = os.environ.get("ILC_GYM_DEBUG") != "1"
+        if quiet:
+            logging.getLogger("optuna").setLevel(logging.ERROR)
+        try:
+            study.optimize(objective, n_trials=n_trials - done)
+        finally:
+            logging.getLogger("optuna").setLevel(logging.WARNING)
     trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not trials:
-        raise RuntimeError(f"rl-search {algo}: no trial completed (see {out / 'optuna.db'})")
+        raise NoTrialCompleted(f"rl-search {algo}: no trial completed (see {out / 'optuna.db'})")
     best = max(trials, key=lambda t: (t.value, -t.number))
     # what the search cost: every trial that ran, the refused ones included
     spent = int(sum(t.user_attrs.get("ilc_trials", 0) for t in study.trials))
@@ -267,11 +286,14 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--overwrite", action="store_true", help="clear --out of another search")
     add_env_arguments(p)
     args = p.parse_args(argv)
-    if args.n_trials < 1 or args.n_timesteps < 1:
-        p.error("--n-trials and --n-timesteps must be >= 1")
+    check_int_option(args.n_trials, "--n-trials", 1, 1_000_000)
+    check_int_option(args.n_timesteps, "--n-timesteps", 1)
+    for option in ("--train-seeds", "--eval-seeds", "--sampler-seed"):
+        check_seed_option(getattr(args, option[2:].replace("-", "_")), option)
     if set(args.train_seeds) & set(args.eval_seeds):
         p.error("--train-seeds and --eval-seeds must be disjoint")
     env_kwargs = env_kwargs_from_args(p, args)
+    check_budget([args.algo], args.n_timesteps, env_kwargs, "--n-timesteps")
     # one search per --out: its Optuna study resumes only with the same settings
     # (--n-trials may grow); another search there is refused unless --overwrite
     config = {"command": "rl-search", "algo": args.algo, "n_timesteps": args.n_timesteps,
@@ -279,9 +301,13 @@ def _main(argv: list[str] | None = None) -> int:
               "sampler_seed": args.sampler_seed, "env_kwargs": env_kwargs}  # fmt: skip
     prepare_out(args.out, config, overwrite=args.overwrite)
     atomic_write_text(args.out / "command.txt", "ilc-gym rl-search " + shlex.join(argv) + "\n")
-    s = search(args.algo, n_trials=args.n_trials, n_timesteps=args.n_timesteps,
+    try:
+        s = search(args.algo, n_trials=args.n_trials, n_timesteps=args.n_timesteps,
                train_seeds=args.train_seeds, eval_seeds=args.eval_seeds, out=args.out,
                env_kwargs=env_kwargs, sampler_seed=args.sampler_seed)  # fmt: skip
+    except NoTrialCompleted as exc:
+        raise UsageError("--n-timesteps", f"{exc}; every trial's training was refused (too "
+                         "few --n-timesteps for its batch sizes?)") from None  # fmt: skip
     print(f"{args.algo}: best mean eval return {s['best_value']:.3f} (trial {s['best_trial']} "
           f"of {s['n_trials']}), {s['ilc_trials_spent']} ILC trials spent -> "
           f"{args.out / (args.algo + '.yml')}")  # fmt: skip

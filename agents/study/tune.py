@@ -22,8 +22,10 @@ from agents.study.jobstore import atomic_write_text, check_out_dir, prepare_out
 from agents.study.options import (
     add_env_arguments,
     check_budget,
+    check_seed_option,
     check_storage,
     env_kwargs_from_args,
+    refuse_unless,
 )
 from agents.tuners.evaluate import evaluate
 from agents.tuners.methods import METHODS, RL_METHODS, run_tuner
@@ -60,8 +62,9 @@ def _main(argv: list[str]) -> int:
     args = p.parse_args(argv)
     if args.budget < 1:
         raise UsageError("--budget", f"must be >= 1, got {args.budget}")
-    if args.seed < 0:
-        raise UsageError("--seed", f"must be an integer >= 0, got {args.seed}")
+    check_seed_option(args.seed, "--seed")
+    refuse_unless(args.tensorboard is not None, "--tensorboard", args.method in RL_METHODS,
+                  "to the RL methods (ppo, sac, td3 and their variants)")  # fmt: skip
     if args.storage is not None and not args.method.startswith("optuna"):
         raise UsageError("--storage", f"only applies to the optuna methods, not {args.method}")
     env_kwargs = env_kwargs_from_args(p, args)

@@ -31,7 +31,7 @@ from ilc_gym.bench.digital import bench_digital
 from ilc_gym.bench.env import bench_env
 from ilc_gym.bench.simulator import BenchConfig, bench_simulator
 from ilc_gym.common.cli import Parser, UsageError, writable_file
-from ilc_gym.common.folder import check_not_owned
+from ilc_gym.common.folder import atomic_write_text, check_not_owned
 
 __all__ = ["main"]
 
@@ -85,7 +85,6 @@ def main(argv: list[str] | None = None) -> int:
             for key, val in out[section].items():  # type: ignore[union-attr]
                 print(f"  {key:<36} {val:12.4g}" if isinstance(val, float) else f"  {key}: {val}")
     if ns.json:
-        with open(ns.json, "w") as fh:
-            json.dump(out, fh, indent=2)
+        atomic_write_text(ns.json, json.dumps(out, indent=2), option="--json")
         print(f"wrote {ns.json}")
     return 0

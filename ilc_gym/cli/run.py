@@ -8,7 +8,7 @@ import gymnasium as gym
 
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError, writable_file
-from ilc_gym.common.folder import check_not_owned
+from ilc_gym.common.folder import atomic_write_text, check_not_owned
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
 from ilc_gym.physics.model import FRICTION_MODELS
 from ilc_gym.sim.simulator import OPERATOR_POINTS, ILCSimulator
@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     if ns.json is not None:
         writable_file(ns.json, "--json")
         check_not_owned(ns.json, "--json", "run", overwrite=ns.overwrite, file=True)
+    if ns.friction == "sign" and ns.friction_eps is not None:
+        raise UsageError("--friction-eps", "only applies with --friction tanh (the sign law "
+                         "has no width); drop one")  # fmt: skip
     given = {"friction": ns.friction, "friction_eps": ns.friction_eps,
              "n_samples": ns.n_samples, "operator": ns.operator}  # fmt: skip
     try:
@@ -83,9 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         verdict = "monotone" if res.monotone else "not monotone"
     print(f"peak e^max = {res.peak:.6e} rad; {verdict}")
     if ns.json:
-        with open(ns.json, "w") as fh:
-            json.dump(
-                {"env": ns.env, "gains": ns.gains, "e_max": res.e_max.tolist(),
-                 "diverged": res.diverged}, fh,
-            )  # fmt: skip
+        payload = {"env": ns.env, "gains": ns.gains, "e_max": res.e_max.tolist(),
+                   "diverged": res.diverged}  # fmt: skip
+        atomic_write_text(ns.json, json.dumps(payload), option="--json")
     return 0

@@ -33,9 +33,9 @@ __all__ = [
     "check_mapping_keys",
     "check_range",
     "check_real",
-    "real_array",
     "finite_array",
     "is_number",
+    "real_array",
 ]
 
 

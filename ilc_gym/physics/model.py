@@ -64,7 +64,6 @@ class ManipulatorModel(Protocol):
     def kernel_params(self) -> np.ndarray: ...
 
 
-
 def check_kernel_params(vectors: np.ndarray, name: str) -> None:
     """Refuse kernel parameter vectors (rows of :data:`N_KERNEL_PARAMS`) that no
     :class:`Planar2LinkModel` gives: lumped parameters that are not a valid
@@ -80,6 +79,7 @@ def check_kernel_params(vectors: np.ndarray, name: str) -> None:
                 check_range(float(row[10]), "friction_eps")
         except ValueError as exc:
             raise ValueError(f"{name}[{i}]: not the parameters of an arm model ({exc})") from None
+
 
 @dataclass(frozen=True)
 class Planar2LinkModel:
