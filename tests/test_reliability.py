@@ -369,3 +369,165 @@ def test_output_files_get_the_users_umask(tmp_path):
     finally:
         os.umask(old)
         folder._UMASK = None
+
+
+# -- the battery of bad calls ---------------------------------------------------------------
+KW = ["--env-kwargs", json.dumps(ENV)]
+DEEP = "{" + '"a": {' * 5000 + "}" * 5001
+#: (argv, the option the one-line error names); {out} is a fresh folder, {empty} one whose
+#: results.json is []
+BAD_CLI = [
+    (["ladder", "--methods", "heuristic", "--budgets", "5", *V0, *KW], "--budgets"),
+    (["ladder", "--methods", "heuristic", "--budgets", "10", "--max-budget", "heuristic=5",
+      *V0, *KW], "--max-budget"),
+    (["ladder", "--methods", "heuristic", "--margin", "nan", *V0, *KW], "--margin"),
+    (["ladder", "--methods", "heuristic", "--margin", "inf", *V0, *KW], "--margin"),
+    (["ladder", "--methods", "heuristic", "--margin", "-1", *V0, *KW], "--margin"),
+    (["ladder", "--methods", "heuristic", "--small-max", "-5", *V0, *KW], "--small-max"),
+    (["ladder", "--methods", "heuristic", "--seeds", "0", *V0, *KW], "--seeds"),
+    (["ladder", "--methods", "heuristic", "--seeds-large", "0", *V0, *KW], "--seeds-large"),
+    (["ladder", "--methods", "heuristic", "--executor", "process", "--workers", "0", *V0],
+     "--workers"),
+    (["ladder", "--methods", "heuristic", "--workers", "2", *V0], "--workers"),
+    (["ladder", "--methods", "heuristic", "--address", "auto", *V0], "--address"),
+    (["ladder", "--methods", "ppo", "--rl-net-arch", "0", *V0], "--rl-net-arch"),
+    (["ladder", "--methods", "ppo", "--budgets", "10", *V0, *KW], "--budgets"),
+    (["rl-search", "--algo", "ppo", "--n-timesteps", "5", *V0, *KW], "--n-timesteps"),
+    (["rl-search", "--algo", "ppo", "--eval-seeds", "-1", *V0], "--eval-seeds"),
+    (["rl-search", "--algo", "ppo", "--train-seeds", "-1", *V0], "--train-seeds"),
+    (["rl-search", "--algo", "ppo", "--sampler-seed", str(2**32), *V0], "--sampler-seed"),
+    (["rl-search", "--algo", "ppo", "--n-trials", "0", *V0], "--n-trials"),
+    (["sensitivity", "--gains", "inf", "1", "1", "1", "--seeds", "2", *V0], "--gains"),
+    (["sensitivity", "--gains", "1e9", "1", "1", "1", "--seeds", "2", *V0], "--gains"),
+    (["sensitivity", "--gains", "-1", "1", "1", "1", "--seeds", "2", *V0], "--gains"),
+    (["sensitivity", "--gains", "1", "8", "2", "8", "--seeds", "1", *V0], "--seeds"),
+    (["tune", "--method", "heuristic", "--budget", "40", "--seed", str(2**32), *V0], "--seed"),
+    (["tune", "--method", "heuristic", "--budget", "40", "--seed", "-1", *V0], "--seed"),
+    (["tune", "--method", "heuristic", "--budget", "0", *V0], "--budget"),
+    (["tune", "--method", "heuristic", "--budget", "40", "--tensorboard", "tb", *V0],
+     "--tensorboard"),
+    (["tune", "--method", "ppo", "--budget", "10", *V0, *KW], "--budget"),
+    (["compare", "--methods", "heuristic", "--seeds", str(2**32), "--budget", "40", *V0],
+     "--seeds"),
+    (["compare", "--methods", "heuristic", "--budget", "40", "--workers", "4", *V0],
+     "--workers"),
+    (["compare", "--methods", "heuristic", "--budget", "40", "--closed-loop", *V0],
+     "--closed-loop"),
+    (["compare", "--methods", "heuristic", "--budget", "40", "--n-draws", "0", *V0],
+     "--n-draws"),
+    (["compare", "--methods", "heuristic", "--budget", "40", "--spreads", "nan", *V0],
+     "--spreads"),
+    (["compare", "--methods", "heuristic", "--budget", "40", "--rl-net-arch", "0", *V0],
+     "--rl-net-arch"),
+    (["compare", "--generalize-from", "{empty}"], "--generalize-from"),
+    (["compare", "--methods", "heuristic", "--budget", "40", *V0, "--env-kwargs", DEEP],
+     "--env-kwargs"),
+    (["compare", "--methods", "heuristic", "--budget", "40", *V0, "--env-kwargs",
+      json.dumps({"plant": {"alpha": 1e300, "beta": 1, "chi": 1, "d1": 0, "d2": 0, "fc1": 0,
+                            "fc2": 0}})], "--env-kwargs"),
+    (["compare", "--methods", "heuristic", "--budget", "40", *V0, "--env-kwargs",
+      json.dumps({"plant": {"alpha": True, "beta": 0.1, "chi": 0.5, "d1": 0, "d2": 0, "fc1": 0,
+                            "fc2": 0}})], "--env-kwargs"),
+    (["run", "--friction", "sign", "--friction-eps", "5", *V0], "--friction-eps"),
+    (["run", "--trials", "0", *V0], "--trials"),
+    (["run", "--gains", "nan", "1", "1", "1", *V0], "--gains"),
+    (["bench", "--batch", "0"], "--batch"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("argv", "option"), BAD_CLI, ids=[f"{a[0]}:{o}:{i}" for i, (a, o)
+                                                           in enumerate(BAD_CLI)])  # fmt: skip
+def test_a_bad_call_ends_in_one_line_naming_its_option(argv, option, tmp_path, capsys):
+    from ilc_gym.cli import main as cli_main
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "results.json").write_text("[]")
+    argv = [a.replace("{empty}", str(empty)) for a in argv]
+    if argv[0] != "run" and argv[0] != "bench" and "--generalize-from" not in argv:
+        argv += ["--out", str(tmp_path / "out")]
+    elif "--generalize-from" in argv:
+        argv += ["--out", str(tmp_path / "out")]
+    t0 = time.monotonic()
+    assert cli_main(argv) == 2
+    assert time.monotonic() - t0 < 20  # before any work
+    err = _one_error_line(capsys, option)
+    assert "Traceback" not in err
+    assert not (tmp_path / "out" / "jobs").exists()
+
+
+def _api_cases():
+    import dataclasses
+
+    import gymnasium as gym
+    import numpy as np
+
+    from ilc_gym import run_ilc
+    from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
+    from ilc_gym.physics.params import TT3000_STANDARD
+    from ilc_gym.sim.simulator import ILCSimulator
+
+    arm = {k: v for k, v in dataclasses.asdict(TT3000_STANDARD).items() if k != "name"}
+
+    def step(env_id, action):
+        kw = {"n_samples": 201} if env_id == "TT3000ILC-v0" else {}
+        env = gym.make(env_id, disable_env_checker=True, **kw)
+        env.reset(seed=0)
+        try:
+            return env.step(action)
+        finally:
+            env.close()
+
+    def vstep(actions):
+        venv = TT3000ILCVectorEnv(2, n_samples=201)
+        venv.reset(seed=0)
+        try:
+            return venv.step(actions)
+        finally:
+            venv.close()
+
+    def plant(**kw):
+        env = gym.make("TT3000ILC-v0", disable_env_checker=True, plant={**arm, **kw})
+        return env.reset(seed=0)
+
+    def batch(plants):
+        return ILCSimulator(n_samples=201).run_batch(np.ones((2, 4)), 2, plants=plants)
+
+    return [
+        ("plant bool", lambda: plant(alpha=True), "alpha"),
+        ("plant string", lambda: plant(alpha="1.2"), "alpha"),
+        ("plant complex", lambda: plant(beta=1j), "beta"),
+        ("plant 1e300", lambda: plant(alpha=1e300), "alpha"),
+        ("step complex", lambda: step("TT3000ILC-v0", np.array([1j, 0, 0, 0])), "action"),
+        ("step strings", lambda: step("TT3000ILC-v0", ["a", "b", "c", "d"]), "action"),
+        ("step bools", lambda: step("TT3000ILC-v0", np.array([True, False, True, False])),
+         "action"),
+        ("step nan", lambda: step("TT3000ILC-v0", [np.nan, 0, 0, 0]), "action"),
+        ("step None", lambda: step("TT3000ILC-v0", None), "action"),
+        ("digital step complex", lambda: step("TT3000DigitalILC-v0", np.array([0, 1j, 0, 0])),
+         "action"),
+        ("vector step complex", lambda: vstep(np.full((2, 4), 1j)), "actions"),
+        ("run_ilc strings", lambda: run_ilc(("1", "8", "2", "8"), 3, n_samples=201), "gains"),
+        ("run_ilc bools", lambda: run_ilc((True, 8, 2, 8), 3, n_samples=201), "gains"),
+        ("run_ilc complex", lambda: run_ilc((1j, 8, 2, 8), 3, n_samples=201), "gains"),
+        ("run_ilc record yes", lambda: run_ilc((1, 8, 2, 8), 3, n_samples=201, record="yes"),
+         "record"),
+        ("run_ilc record 1", lambda: run_ilc((1, 8, 2, 8), 3, n_samples=201, record=1),
+         "record"),
+        ("run_batch zero plants", lambda: batch(np.zeros((2, 12))), "plants"),
+        ("run_batch plants rows", lambda: batch(np.zeros((3, 12))), "plants"),
+        ("run_batch plants columns", lambda: batch(np.zeros((2, 11))), "plants"),
+        ("run_batch plants strings", lambda: batch([["a"] * 12] * 2), "plants"),
+    ]  # fmt: skip
+
+
+API_IDS = [c[0] for c in _api_cases()]
+
+
+@pytest.mark.parametrize("case", API_IDS)
+def test_a_bad_api_call_raises_naming_its_argument(case):
+    _, call, name = next(c for c in _api_cases() if c[0] == case)
+    with pytest.raises((ValueError, TypeError)) as info:
+        call()
+    assert type(info.value).__name__ not in ("SystemError",)
+    assert name in str(info.value), str(info.value)

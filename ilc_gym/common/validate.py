@@ -152,6 +152,10 @@ def real_array(value: object, name: str) -> np.ndarray:
         raw = np.asarray(value)
     except (TypeError, ValueError):
         raw = None
+    if raw is not None and not isinstance(value, np.ndarray) and raw.dtype.kind in "iu":
+        # a list mixing bools and ints becomes an integer array: look at the entries
+        if any(isinstance(x, (bool, np.bool_)) for x in np.asarray(value, dtype=object).flat):
+            raw = None
     if raw is None or raw.dtype.kind not in "iuf":
         raise ParameterTypeError(f"{name} must be real numbers (not bools, complex numbers "
                                  f"or strings), got {value!r}")  # fmt: skip
