@@ -41,6 +41,7 @@ def test_tiny_study_writes_every_output_and_resumes(tmp_path, monkeypatch, capsy
     assert [o["heldout_index"] for o in oracles] == [0, 1]
     for o in oracles:  # the oracle is the best candidate of its own search
         job = json.loads((out / "jobs" / f"oracle__d{o['heldout_index']}.json").read_text())
+        job = job["data"]  # a checked job file: its result under "data"
         assert o["search_score"] == max(h["score"] for h in job["history"])
         # robust, nominal and the rules' distinct soft gains, then 1 generation of 2
         assert 2 + 2 <= job["n_candidates"] == len(job["history"]) <= 4 + 2
@@ -115,7 +116,7 @@ def test_meta_methods_can_be_added_on_a_rerun_and_keep_every_earlier_number(
     assert second["methods"] == [*first["methods"], "td3-tuned-meta"]
     for m in first["methods"]:  # earlier rows unchanged, bit for bit
         assert second["table"][m] == first["table"][m], m
-    job = json.loads((out / "jobs" / "meta__td3-tuned.json").read_text())
+    job = json.loads((out / "jobs" / "meta__td3-tuned.json").read_text())["data"]
     assert job["model_path"] == "meta/td3-tuned/model.zip" and job["train_steps"] <= 48
     assert (out / job["model_path"]).is_file()
     assert "meta-trained RL (ppo, td3-tuned)" in (out / "headroom.md").read_text()

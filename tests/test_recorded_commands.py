@@ -56,8 +56,8 @@ def test_a_recorded_command_resumes_its_folder_or_names_its_env(command_txt, tmp
         out.mkdir()
         shutil.copy(folder / "command.json", out / "command.json")
 
-        def prepare(out_dir, config, *, overwrite):
-            seen["resumed"] = jobstore.prepare_out(out_dir, config, overwrite=overwrite)
+        def prepare(out_dir, config, *, overwrite, **kw):
+            seen["resumed"] = jobstore.prepare_out(out_dir, config, overwrite=overwrite, **kw)
             raise _Stop
 
         monkeypatch.setattr(module, "prepare_out", prepare)
