@@ -33,7 +33,8 @@ every return the ladder's own runs reached. The target is that minus ``--margin`
 - *budget-aware*: the smallest ladder budget at which at least half the seeds' final
   results (as the referee scores them) reach the target.
 
-Outputs in ``--out``: ``jobs/`` (one JSON per run), ``ladder.json`` (every record
+Outputs in ``--out``: ``jobs/`` (one checked JSON per run), ``timing.json`` (wall
+times, informative), ``ladder.json`` (every record
 without wall times, the aggregates), ``ladder.md`` (tables: IQM and mean of the
 final return with 95 % stratified bootstrap intervals per method and budget, trials
 spent, trials-to-target), ``ladder.png`` (best-so-far return vs trials spent, log x,
@@ -56,11 +57,19 @@ from agents.study import scores, stats
 from agents.study.compare import ALL_METHODS, METHOD_CHOICES
 from agents.study.executors import EXECUTORS, run_jobs
 from agents.study.jobstore import JobStore, check_tuned_result, prepare_out, write_json_atomic
-from agents.study.options import add_env_arguments, env_kwargs_from_args
+from agents.study.options import (
+    add_env_arguments,
+    check_budget,
+    check_executor_options,
+    check_int_option,
+    check_real_option,
+    env_kwargs_from_args,
+)
 from agents.tuners.evaluate import evaluate
 from agents.tuners.methods import file_key, method_type, run_tuner
 from agents.tuners.protocol import EnvConfig
-from ilc_gym.common.cli import Parser
+from ilc_gym.common.cli import Parser, UsageError
+from ilc_gym.common.folder import command_locks
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -182,6 +191,15 @@ def run_spec(spec: dict[str, Any]) -> dict[str, Any]:
                    Path(spec["run_dir"]), spec["rl_overrides"])  # fmt: skip
 
 
+def job_store(cfg: LadderConfig, out: Path) -> JobStore:
+    """The ladder's checked job files ``out/jobs/<key>.json``: each records its method,
+    budget, seed, env kwargs and RL overrides (:class:`agents.study.jobstore.JobStore`)."""
+    what = {job_key(m, b, s): {"method": m, "budget": b, "seed": s, "env_kwargs": cfg.env_kwargs,
+                               "rl_overrides": cfg.rl_overrides}
+            for m, b, s in cfg.jobs()}  # fmt: skip
+    return JobStore(out / "jobs", describe=lambda key: what.get(key, {"key": key}))
+
+
 def run_ladder(
     cfg: LadderConfig,
     out: Path,
@@ -204,7 +222,7 @@ def run_ladder(
     k, n = shard
     if not (isinstance(k, int) and isinstance(n, int) and 0 <= k < n):
         raise ValueError(f"shard must be (k, n) with 0 <= k < n, got {shard!r}")
-    store = JobStore(out / "jobs")
+    store = job_store(cfg, out)
     jobs = cfg.jobs()
     mine = [(i, job_key(m, b, s), (m, b, s)) for i, (m, b, s) in enumerate(jobs) if i % n == k]
     records: dict[str, dict[str, Any]] = {}
@@ -294,8 +312,12 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
             "score_task": task, "scores_version": scores.SCORES_VERSION,
             "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
-            "n_jobs": len(cfg.jobs()), "missing_jobs": missing,
-            "total_wall_time": float(sum(r["wall_time"] for r in records))}  # fmt: skip
+            "n_jobs": len(cfg.jobs()), "missing_jobs": missing}  # fmt: skip
+
+
+def total_wall_time(records: list[dict[str, Any]]) -> float:
+    """[s] the summed wall time of ``records`` (written to ``timing.json``)."""
+    return float(sum(r.get("wall_time", 0.0) for r in records))
 
 
 def _ci(t: list[float] | tuple[float, float, float]) -> str:
@@ -306,6 +328,11 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
     """``ladder.json``, ``ladder.md`` and ``ladder.png``; returns the markdown."""
     det = [{k: v for k, v in r.items() if k != "wall_time"} for r in records]
     write_json_atomic(out / "ladder.json", {"summary": summary, "records": det})
+    # wall times are informative and differ run to run: their own file, never compared
+    timing = [{"method": r["method"], "budget": r["budget"], "seed": r["seed"],
+               "wall_time": r.get("wall_time")} for r in records]  # fmt: skip
+    write_json_atomic(out / "timing.json", {"total_wall_time": total_wall_time(records),
+                                            "records": timing})  # fmt: skip
     s = summary
     lines = []
     if s.get("missing_jobs"):
@@ -408,7 +435,13 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ilc-gym ladder``."""
+    """Entry point of ``ilc-gym ladder``; the output-folder locks it takes end with it."""
+    with command_locks():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """The body of :func:`main`."""
     argv = sys.argv[1:] if argv is None else list(argv)
     p = Parser(prog="ilc-gym ladder", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -474,8 +507,13 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError
     except ValueError:
         p.error(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}")
-    if min(args.budgets) < 1 or min(args.seeds, args.seeds_large) < 1 or args.margin < 0:
-        p.error("--budgets and --seeds must be >= 1, --margin >= 0")
+    check_int_option(args.budgets, "--budgets", 1)
+    check_int_option(args.seeds, "--seeds", 1, 100_000)
+    check_int_option(args.seeds_large, "--seeds-large", 1, 100_000)
+    check_int_option(args.small_max, "--small-max", 1)
+    check_real_option(args.margin, "--margin", 0.0)
+    check_int_option(args.rl_net_arch, "--rl-net-arch", 1, 65536)
+    check_executor_options(args)
     caps = dict(DEFAULT_MAX_BUDGET)
     cfg_methods = (*METHOD_CHOICES, *args.methods)
     if args.max_budget is not None:
@@ -485,6 +523,11 @@ def main(argv: list[str] | None = None) -> int:
             if name not in cfg_methods or not n.isdigit() or int(n) < 1:
                 p.error(f"--max-budget takes METHOD=N with a method id and N >= 1, got {item!r}")
             caps[name] = int(n)
+    for m in dict.fromkeys(args.methods):
+        if m in caps and caps[m] < min(args.budgets):
+            raise UsageError("--max-budget", f"{m}={caps[m]} is below every --budgets value "
+                             f"(smallest {min(args.budgets)}): {m} would run nothing; raise "
+                             "it or drop the method")  # fmt: skip
     cfg = LadderConfig(
         methods=list(dict.fromkeys(args.methods)), budgets=sorted(set(args.budgets)),
         seeds=args.seeds, seeds_large=args.seeds_large, small_max=args.small_max,
@@ -492,15 +535,18 @@ def main(argv: list[str] | None = None) -> int:
         rl_overrides=None if args.rl_net_arch is None
         else {"policy_kwargs": {"net_arch": args.rl_net_arch}}, max_budget=caps,
     )  # fmt: skip
+    for m in cfg.methods:  # every budget a method runs at must hold one learning run
+        check_budget([m], min(cfg.budgets_of(m)), cfg.env_kwargs, "--budgets")
     # the folder belongs to one task (env kwargs, RL overrides): methods, budgets and seeds
     # may grow on a rerun, but results of another task are never mixed in
     prepare_out(args.out, {"command": "ladder", "env_kwargs": cfg.env_kwargs,
-                           "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite)  # fmt: skip
+                           "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite,
+                shard=shard)  # fmt: skip
     if not args.no_run and shard == (0, 1):  # the command that runs (or finishes) every job
         (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     if args.no_run:
-        store = JobStore(args.out / "jobs")
+        store = job_store(cfg, args.out)
         keys = [job_key(*j) for j in cfg.jobs()]
         records = [store.load(k) for k in keys if store.done(k)]
     else:
@@ -515,8 +561,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarize(records, cfg)
     print(write_outputs(records, summary, cfg, args.out))
     print(
-        f"wrote {args.out}/ (ladder.md, ladder.json, ladder.png, jobs/) in "
-        f"{time.perf_counter() - t0:.1f} s; job wall time {summary['total_wall_time']:.1f} s"
+        f"wrote {args.out}/ (ladder.md, ladder.json, timing.json, ladder.png, jobs/) in "
+        f"{time.perf_counter() - t0:.1f} s; job wall time {total_wall_time(records):.1f} s"
     )
     return 0
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 from typing import Any
 
 from agents.tuners.presets import PRESETS, check_env_kwargs, resolve_env_kwargs
@@ -14,7 +15,21 @@ from agents.tuners.protocol import ENV_ID, EnvConfig
 from ilc_gym.cli.options import DEFAULT_ENV_ID, add_env_option
 from ilc_gym.common.cli import UsageError, writable_file
 
-__all__ = ["add_env_arguments", "check_budget", "check_storage", "env_kwargs_from_args"]
+__all__ = [
+    "add_env_arguments",
+    "check_budget",
+    "check_executor_options",
+    "check_gains_option",
+    "check_int_option",
+    "check_real_option",
+    "check_seed_option",
+    "check_storage",
+    "env_kwargs_from_args",
+    "refuse_unless",
+]
+
+#: seeds must fit numpy's and Optuna's seeding (uint32)
+SEED_MAX = 2**32 - 1
 
 
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,6 +54,8 @@ def _json_object(text: str) -> dict[str, Any]:
         extra = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UsageError("--env-kwargs", f"not valid JSON ({exc})") from None
+    except RecursionError:
+        raise UsageError("--env-kwargs", "nested too deeply") from None
     if not isinstance(extra, dict):
         raise UsageError("--env-kwargs", f"must be a JSON object, got {type(extra).__name__}")
     if "env_id" in extra:
@@ -77,14 +94,17 @@ def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -
     try:
         kw = resolve_env_kwargs(None, kw)
         check_env_kwargs(kw)
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, ArithmeticError, RecursionError) as exc:
         option = "--preset" if args.preset and not extra else "--env-kwargs"
         raise UsageError(option, f"on {env}: {exc}") from None
     return kw
 
 
-def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) -> None:
-    """Refuse a budget below one learning run (one episode) for a method that needs one."""
+def check_budget(
+    methods: list[str], budget: int, env_kwargs: dict[str, Any], option: str = "--budget"
+) -> None:
+    """Refuse a budget below one learning run (one episode) for a method that needs one,
+    and one that leaves an RL method no training step besides its evaluation episode."""
     horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
     from agents.tuners.methods import METHODS  # outside tuners play whole episodes too
 
@@ -92,9 +112,16 @@ def check_budget(methods: list[str], budget: int, env_kwargs: dict[str, Any]) ->
             or m.startswith("optuna") or m.removesuffix("-inc") not in METHODS]  # fmt: skip
     if runs and budget < horizon:
         raise UsageError(
-            "--budget",
+            option,
             f"{budget} is below one learning run of {horizon} trials (the env's budget), "
-            f"which {', '.join(runs)} need; give --budget >= {horizon}",
+            f"which {', '.join(runs)} need; give {option} >= {horizon}",
+        )
+    rl = [m for m in methods if m.split("-")[0] in ("ppo", "sac", "td3")]
+    if rl and budget <= horizon:
+        raise UsageError(
+            option,
+            f"{budget} leaves {', '.join(rl)} no training step besides the {horizon}-trial "
+            f"evaluation episode; give {option} > {horizon}",
         )
 
 
@@ -119,3 +146,60 @@ def check_storage(url: str | None) -> None:
             writable_file(parsed.database, "--storage")
         except UsageError as exc:
             raise UsageError("--storage", f"SQLite file: {exc}") from None
+
+
+def check_int_option(
+    value: int | None, option: str, low: int | None = None, high: int | None = None,
+    *, why: str = "",
+) -> None:  # fmt: skip
+    """Refuse an integer option outside [low, high] (None: no bound), naming it."""
+    if value is None:
+        return
+    values = value if isinstance(value, list) else [value]
+    for v in values:
+        if (low is not None and v < low) or (high is not None and v > high):
+            rng = (f">= {low}" if high is None else f"<= {high}" if low is None
+                   else f"in [{low}, {high}]")  # fmt: skip
+            raise UsageError(option, f"must be {rng}{f' ({why})' if why else ''}, got {v}")
+
+
+def check_seed_option(value: int | list[int] | None, option: str = "--seed") -> None:
+    """Refuse a seed below 0 or above 2**32 - 1 (numpy's and Optuna's seeds)."""
+    check_int_option(value, option, 0, SEED_MAX, why="seeds are unsigned 32-bit integers")
+
+
+def check_real_option(
+    value: float | list[float] | None, option: str, low: float = -math.inf,
+    high: float = math.inf, *, low_open: bool = False,
+) -> None:  # fmt: skip
+    """Refuse a real option that is not finite or outside [low, high], naming it."""
+    if value is None:
+        return
+    for v in value if isinstance(value, list) else [value]:
+        bad = not math.isfinite(v) or v > high or (v <= low if low_open else v < low)
+        if bad:
+            lo = "(" if low_open else "["
+            raise UsageError(option, f"must be a finite number in {lo}{low:g}, {high:g}], got {v}")
+
+
+def check_gains_option(gains: list[float], option: str, g_max: float) -> None:
+    """Refuse gains that are not finite or leave the env's gain box [0, g_max]."""
+    for g in gains:
+        if not math.isfinite(g) or not 0 <= g <= g_max:
+            raise UsageError(option, f"gains must be finite and in [0, {g_max:g}] (the env's "
+                             f"g_max), got {gains}")  # fmt: skip
+
+
+def refuse_unless(given: bool, option: str, condition: bool, needs: str) -> None:
+    """Refuse ``option`` when it was given but would be ignored (``condition`` False)."""
+    if given and not condition:
+        raise UsageError(option, f"only applies {needs}; drop it")
+
+
+def check_executor_options(args: argparse.Namespace) -> None:
+    """``--workers`` (>= 1, process or ray only) and ``--address`` (ray only)."""
+    check_int_option(args.workers, "--workers", 1, 4096)
+    refuse_unless(args.workers is not None, "--workers", args.executor != "local",
+                  "with --executor process or ray (local runs one job at a time)")  # fmt: skip
+    refuse_unless(args.address is not None, "--address", args.executor == "ray",
+                  "with --executor ray")  # fmt: skip

@@ -3,7 +3,11 @@
 The task is ``--env ID`` (default ``TT3000DigitalILC-v0``, the benchmark;
 ``TT3000ILC-v0`` is the idealized continuous-time task), a variant of it ``--preset
 NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON`` (applied on top).
-Rerunning the same command into the same ``--out`` resumes it.
+Rerunning the same command into the same ``--out`` resumes it: a finished run is
+reported, an unfinished one runs again from its start (with the default SQLite study in
+``--out``), so the result equals an uninterrupted run's byte for byte. With
+``--storage URL`` the study's finished trials are kept and replayed instead (Optuna's
+samplers do not store their state, so the trials after the interruption can differ).
 """
 
 from __future__ import annotations
@@ -18,8 +22,10 @@ from agents.study.jobstore import atomic_write_text, check_out_dir, prepare_out
 from agents.study.options import (
     add_env_arguments,
     check_budget,
+    check_seed_option,
     check_storage,
     env_kwargs_from_args,
+    refuse_unless,
 )
 from agents.tuners.evaluate import evaluate
 from agents.tuners.methods import METHODS, RL_METHODS, file_key, method_type, run_tuner
@@ -61,8 +67,9 @@ def _main(argv: list[str]) -> int:
     args = p.parse_args(argv)
     if args.budget < 1:
         raise UsageError("--budget", f"must be >= 1, got {args.budget}")
-    if args.seed < 0:
-        raise UsageError("--seed", f"must be an integer >= 0, got {args.seed}")
+    check_seed_option(args.seed, "--seed")
+    refuse_unless(args.tensorboard is not None, "--tensorboard", args.method in RL_METHODS,
+                  "to the RL methods (ppo, sac, td3 and their variants)")  # fmt: skip
     if args.storage is not None and not args.method.startswith("optuna"):
         raise UsageError("--storage", f"only applies to the optuna methods, not {args.method}")
     env_kwargs = env_kwargs_from_args(p, args)
@@ -76,9 +83,16 @@ def _main(argv: list[str]) -> int:
     path = out / f"{_result_name(args.method, args.action_mode)}__seed{args.seed}.json"
     if resumed and path.is_file():  # finished before: report it, compute nothing
         res = TuningResult.load(path)
+        res.wall_time = _timing(out)
         print(f"{path} holds this command's result (use --overwrite to recompute)",
               file=sys.stderr)  # fmt: skip
     else:
+        if args.method.startswith("optuna") and args.storage is None:
+            # an unfinished search restarts from its start (as compare's jobs do): the
+            # sampler's state is not in the study, so continuing it would be another
+            # search than an uninterrupted run; the folder is locked, so this is ours
+            for f in out.glob("optuna.db*"):
+                f.unlink()
         try:
             res = run_tuner(
                 args.method, args.budget, args.seed, env_kwargs, action_mode=args.action_mode,
@@ -93,7 +107,13 @@ def _main(argv: list[str]) -> int:
             return _interrupt_message(args, argv)
         except KeyboardInterrupt:
             return _interrupt_message(args, argv)
-        atomic_write_text(path, json.dumps(res.to_dict(), indent=1))  # before anything else
+        if args.storage is None and isinstance(res.extra.get("storage"), str):
+            # the folder's own study, named relative to it (as compare's jobs do)
+            res.extra["storage"] = res.extra["storage"].replace(str(out.resolve()), "<out>")
+        # before anything else; no wall time in it (informative, differs run to run; it
+        # goes to timing.json), so a resumed run's file equals an uninterrupted run's
+        atomic_write_text(path, json.dumps(res.to_dict(include_wall_time=False), indent=1))
+        atomic_write_text(out / "timing.json", json.dumps({"wall_time": res.wall_time}) + "\n")
     ev = evaluate(res, env_kwargs)
     g = ev["gains"] if not res.is_schedule else ev["gains"][-1]
     print(f"{res.method} seed {args.seed}: gains {[round(x, 4) for x in g]}"
@@ -102,6 +122,14 @@ def _main(argv: list[str]) -> int:
           f"{ev['monotone_tol']}, return {ev['episode_return']:.2f}, trials {res.trials_spent}"
           f"/{args.budget}, wall {res.wall_time:.1f} s -> {path}")  # fmt: skip
     return 0
+
+
+def _timing(out: Path) -> float:
+    """[s] the wall time in ``out/timing.json`` (NaN if missing or unreadable)."""
+    try:
+        return float(json.loads((out / "timing.json").read_text())["wall_time"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return float("nan")
 
 
 def _result_name(method: str, action_mode: str) -> str:
@@ -123,7 +151,8 @@ def _interrupted(exc: BaseException) -> bool:
 
 def _interrupt_message(args: argparse.Namespace, argv: list[str]) -> int:
     kept = ("its Optuna study keeps every finished trial"
-            if args.method.startswith("optuna") else "nothing was kept")  # fmt: skip
+            if args.method.startswith("optuna") and args.storage else
+            "the run restarts from its start")  # fmt: skip
     again = shlex.join(["ilc-gym", "tune", *[a for a in argv if a != "--overwrite"]])
     print(f"ilc-gym tune: interrupted; {kept}; resume with: {again}", file=sys.stderr)
     return 130
