@@ -155,6 +155,16 @@ def table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def _md(doc: dict) -> str:
+    """The table with the command and machine that made it."""
+    m = doc["machine"]
+    return (
+        f"{table(doc['rows'])}\n\n"
+        f"Made by `{doc['command']}` ({doc['repeats']} run(s) per case, medians; "
+        f"{m['cpus']} CPUs, Python {m['python']}, numba {m['numba']}).\n"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line of the cold-start measurement."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -172,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         import numba
 
         doc = {
-            "command": "python experiments/bench_cold_start.py " + " ".join(argv or sys.argv[1:]),
+            "command": " ".join(["python experiments/bench_cold_start.py", *sys.argv[1:]]),
             "targets": TARGETS,
             "repeats": args.repeats,
             "machine": {
@@ -184,9 +194,11 @@ def main(argv: list[str] | None = None) -> int:
             "rows": rows,
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(doc, indent=2) + "\n")
-        tmp.replace(args.json)
+        md = args.json.with_suffix(".md")  # the table, for the docs' performance page
+        for path, text in ((args.json, json.dumps(doc, indent=2) + "\n"), (md, _md(doc))):
+            tmp = path.with_suffix(path.suffix + ".tmp")
+            tmp.write_text(text)
+            tmp.replace(path)
     return 0
 
 
