@@ -42,7 +42,7 @@ KEYS = (
 )
 
 
-#: issue 9's targets: (key, bound, True if the value must be at least the bound)
+#: the speed targets: (key, bound, True if the value must be at least the bound)
 TARGETS = (
     ("digital_one_trials_per_s", 800.0, True),
     ("digital_batch_trials_per_s", 1600.0, True),

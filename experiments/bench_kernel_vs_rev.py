@@ -144,9 +144,24 @@ def main(argv: list[str] | None = None) -> int:
             "trials_per_s": rate, "digital_new_over_old": ratio_new_old,
             "continuous_over_probe": ratio_probe, "digital_bit_identical": same_bits,
         }  # fmt: skip
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(doc, indent=2) + "\n")
-        tmp.replace(args.json)
+        md = (
+            f"| one learning run, one core | {args.rev} | this version | this / {args.rev} |\n"
+            "|---|---:|---:|---:|\n"
+            f"| digital kernel [trials/s] | {rate['digital_old']:.0f} "
+            f"| {rate['digital_new']:.0f} | {ratio_new_old:.3f} |\n"
+            f"| continuous kernel [trials/s] | | {rate['continuous']:.0f} "
+            f"| {ratio_probe:.2f}x the probe ({rate['probe']:.0f}) |\n\n"
+            f"Every output of 40 digital trials bit-identical: {'yes' if same_bits else 'NO'}. "
+            f"Medians of {args.repeats} interleaved repeats in one process (the ratio: the "
+            f"median of the per-repeat ratios); made by `{doc['command']}`.\n"
+        )
+        for path, text in (
+            (args.json, json.dumps(doc, indent=2) + "\n"),
+            (args.json.with_suffix(".md"), md),
+        ):
+            tmp = path.with_suffix(path.suffix + ".tmp")
+            tmp.write_text(text)
+            tmp.replace(path)
     return 0 if same_bits else 1
 
 

@@ -1,6 +1,6 @@
 """How much two cores of this machine give: the batched digital kernel against two processes.
 
-The batched target of issue 9 (1,600 trials/s on both cores) is twice the single-run
+The batched target (1,600 trials/s on both cores) is twice the single-run
 target (800). Whether a machine can give twice one core's rate is a property of the
 machine, not of the kernel: two vCPUs of a shared VM may share a physical core's
 resources, a power budget or a turbo frequency. This script measures it with the same

@@ -13,7 +13,7 @@ TT3000ILC-v0: &tt3000
   clip_range: 0.2
   policy_kwargs:
     net_arch: [64, 64]
-# The vertical arm (issue 6) reuses the TT3000 entry: not tuned separately.
+# The vertical arm reuses the TT3000 entry: not tuned separately.
 Vertical2LinkILC-v0: *tt3000
-# The sampled-data task (issue 9) reuses the TT3000 entry: not tuned separately.
+# The sampled-data task reuses the TT3000 entry: not tuned separately.
 TT3000DigitalILC-v0: *tt3000

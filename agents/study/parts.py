@@ -1,10 +1,10 @@
-"""``ilc-gym study``: the tuner study of issue 12, in named resumable parts, and its index.
+"""``ilc-gym study``: the tuner study in named resumable parts, and its index.
 
 The study is a handful of long commands. Each *part* below is one or more ``ilc-gym``
 commands with fixed arguments, writing into its own folder under ``--root`` (default
 ``experiments/results``, where the committed study lives). Every command it runs is
 itself resumable (finished jobs are files, written atomically, and a rerun skips them),
-so a part stopped at any point (Ctrl-C, a killed session) resumes where it was when it
+so a part stopped at any point (Ctrl-C, a killed process) resumes where it was when it
 is run again; ``ilc-gym study run all`` runs the parts that are not finished yet.
 
 - ``ilc-gym study``: the parts, their commands, and whether each is finished (or

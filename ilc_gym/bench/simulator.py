@@ -25,7 +25,7 @@ __all__ = [
     "load_probe",
 ]
 
-#: The speed probe of issue 9, in the shared folder next to the repository.
+#: The speed probe, in the shared folder next to the repository.
 DEFAULT_PROBE = str(Path(__file__).resolve().parents[3] / "shared" / "bench" / "probe_rk4.py")
 
 
