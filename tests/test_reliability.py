@@ -531,3 +531,42 @@ def test_a_bad_api_call_raises_naming_its_argument(case):
         call()
     assert type(info.value).__name__ not in ("SystemError",)
     assert name in str(info.value), str(info.value)
+
+
+# -- a real full disk: a small tmpfs (needs root to mount; skipped otherwise) ----------------
+@pytest.fixture
+def full_tmpfs(tmp_path):
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a tmpfs needs root")
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
+                             capture_output=True, check=False)  # fmt: skip
+    if mounted.returncode != 0:
+        pytest.skip(f"no tmpfs here: {mounted.stderr.decode().strip()}")
+    try:
+        fd = os.open(mnt / "fill", os.O_WRONLY | os.O_CREAT)
+        try:  # every block taken
+            while True:
+                os.write(fd, b"\0" * 4096)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_the_option(full_tmpfs):
+    out = full_tmpfs / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "ilc_gym.cli", "tune", "--method", "heuristic", "--budget", "40",
+         "--seed", "0", *V0, "--env-kwargs", json.dumps(ENV), "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert "full" in last or "No space" in last, last
+    assert str(full_tmpfs) in last and "--out" in last, last
