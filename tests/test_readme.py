@@ -22,9 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 TEXT = README.read_text()
 RESULTS = ROOT / "experiments" / "results"
-SETUP_PREFIX = 'python3 -m venv .venv && .venv/bin/pip install --no-compile -e ".['
+SETUP_PREFIX = 'python3 -m venv .venv && .venv/bin/pip install -e ".['
 TEST_COMMAND = (
-    'python3 -m venv .venv && .venv/bin/pip install --no-compile -e ".[dev]" -c constraints.txt'
+    'python3 -m venv .venv && .venv/bin/pip install -e ".[dev]" -c constraints.txt'
     " && .venv/bin/python -m pytest -n 2"
 )
 
