@@ -3,15 +3,14 @@
 The kernel modules of ``--rev`` (default ``f04c696``, the last commit of 0.2.0's kernels)
 are extracted with ``git show`` into a private package beside this process's
 ``ilc_gym``, so that both kernels run in the same process on the same inputs,
-interleaved, repeat by repeat: machine drift hits both alike. The old kernels compile
-once into ``--cache`` (0.2.0's continuous kernel takes about 11 minutes to compile).
+interleaved, repeat by repeat: machine drift hits both alike. The old digital kernel
+compiles once into ``--cache``.
 
 Timed per repeat: one learning run of 40 trials at the digital task's ridge gains on
 one core, through each kernel's ``trial`` exactly as ``LearningRun`` calls it. Every
 output of every trial (stats, u_{l+1}) is compared bit for bit between the two.
-The same for the continuous kernel (a learning run of 40 trials at the paper's gains
-through each ``run_single``), both against the speed probe
-``../shared/bench/probe_rk4.py`` in the same loop.
+The continuous kernel is compared by ``experiments/bench_continuous_vs_rev.py`` (0.2.0's
+continuous kernel compiles for about 11 minutes, so that one runs in an old checkout).
 
     python experiments/bench_kernel_vs_rev.py --repeats 15 \
         --json experiments/results/kernel_speed.json
@@ -26,20 +25,18 @@ import json
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 import ilc_gym
-from ilc_gym import DigitalSimulator, ILCSimulator, LearningRun
+from ilc_gym import DigitalSimulator, LearningRun
+from ilc_gym.bench.timing import interleaved_times, median_ratio
 
 ROOT = Path(__file__).resolve().parents[1]
-PROBE = ROOT.parent / "shared" / "bench" / "probe_rk4.py"
 #: kernel modules of the old layout and what their imports are rewritten to
 OLD_FILES = {"ilc_gym/kernel.py": "kernel.py", "ilc_gym/digital_kernel.py": "digital_kernel.py"}
 RIDGE = np.array([3000.0, 80.0, 3000.0, 40.0])  # the digital task's ridge gains
-PAPER = np.array([1.0, 8.0, 2.0, 8.0])  # the paper's gains, on the continuous task
 N_TRIALS = 40
 
 
@@ -99,95 +96,31 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1:
         p.error("--repeats: must be >= 1")
     old = load_rev_kernels(args.rev, args.cache / args.rev)
-    old_cont = importlib.import_module("_ilc_rev_kernels.kernel")
     run, new = _digital_new_kernel()
-    new_cont = importlib.import_module(new.__name__.replace("digital_kernel", "kernel"))
     u0 = np.zeros_like(run.u[0])
     s_old, u_old = digital_run(old.trial, run, u0)  # compiles
     s_new, u_new = digital_run(new.trial, run, u0)
     same_bits = bool(np.array_equal(s_old, s_new) and np.array_equal(u_old, u_new))
-    spec = importlib.util.spec_from_file_location("probe_rk4", PROBE)
-    probe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(probe)
-    cont = ILCSimulator()
-
-    def cont_run(kernel: object) -> np.ndarray:  # ILCSimulator.run's call of run_single
-        e_out = np.zeros((N_TRIALS, 7))
-        kernel.run_single(
-            cont.pt, cont.pe, cont.traj, cont.h, cont.x0, cont.zero_feedforward(),
-            np.tile(PAPER, (N_TRIALS, 1)), cont.current_operator, cont.divergence_bound,
-            cont.ext, e_out, np.zeros((1, cont.n_samples, 4)),
-        )  # fmt: skip
-        return e_out
-
-    same_bits = same_bits and bool(np.array_equal(cont_run(old_cont), cont_run(new_cont)))
-
-    def probe_run() -> None:  # as ilc-gym bench runs it (tanh friction, eps 0.01 rad/s)
-        probe.run(1.0, 8.0, 2.0, 8.0, N_TRIALS - 1, cont.n_samples, 0.01)
-
     fns = {
         "digital_old": lambda: digital_run(old.trial, run, u0),
         "digital_new": lambda: digital_run(new.trial, run, u0),
-        "continuous_old": lambda: cont_run(old_cont),
-        "continuous_new": lambda: cont_run(new_cont),
-        "probe": probe_run,
     }
-    for f in fns.values():
-        f()
-    times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(args.repeats):
-        for k, f in fns.items():
-            t0 = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t0)
-    rate = {k: N_TRIALS / statistics.median(v) for k, v in times.items()}
-    ratio_new_old = statistics.median(
-        o / n for o, n in zip(times["digital_old"], times["digital_new"], strict=True)
-    )
-    ratio_probe = {
-        v: statistics.median(
-            p_ / c for p_, c in zip(times["probe"], times[f"continuous_{v}"], strict=True)
-        )
-        for v in ("old", "new")
-    }
-    ratio_cont = statistics.median(
-        o / n for o, n in zip(times["continuous_old"], times["continuous_new"], strict=True)
-    )
+    rounds = interleaved_times(fns, args.repeats)
+    rate = {k: N_TRIALS / statistics.median(r[k] for r in rounds) for k in fns}
+    ratio_new_old = median_ratio(rounds, "digital_old", "digital_new")  # time old / time new
     print(f"digital kernel, one run: {args.rev} {rate['digital_old']:.0f} trials/s, "
           f"this checkout {rate['digital_new']:.0f} trials/s; new/old {ratio_new_old:.3f} "
           f"(median of per-repeat ratios); bit-identical: {same_bits}")  # fmt: skip
-    print(f"continuous kernel, one run: {args.rev} {rate['continuous_old']:.0f} trials/s "
-          f"({ratio_probe['old']:.2f}x the probe), this checkout {rate['continuous_new']:.0f} "
-          f"({ratio_probe['new']:.2f}x); new/old {ratio_cont:.3f}")  # fmt: skip
     if args.json is not None:
         doc = {
             "command": " ".join(["python experiments/bench_kernel_vs_rev.py", *sys.argv[1:]]),
             "rev": args.rev, "version": ilc_gym.__version__, "repeats": args.repeats,
             "trials_per_s": rate, "digital_new_over_old": ratio_new_old,
-            "continuous_over_probe": ratio_probe, "continuous_new_over_old": ratio_cont,
-            "bit_identical": same_bits,
+            "digital_bit_identical": same_bits,
         }  # fmt: skip
-        md = (
-            f"| one learning run, one core | {args.rev} | this version | this / {args.rev} |\n"
-            "|---|---:|---:|---:|\n"
-            f"| digital kernel [trials/s] | {rate['digital_old']:.0f} "
-            f"| {rate['digital_new']:.0f} | {ratio_new_old:.3f} |\n"
-            f"| continuous kernel [trials/s] | {rate['continuous_old']:.0f} "
-            f"| {rate['continuous_new']:.0f} | {ratio_cont:.3f} |\n"
-            f"| continuous kernel over the probe ({rate['probe']:.0f} trials/s) "
-            f"| {ratio_probe['old']:.2f}x | {ratio_probe['new']:.2f}x | |\n\n"
-            f"Every output of 40 digital and 40 continuous trials bit-identical: "
-            f"{'yes' if same_bits else 'NO'}. "
-            f"Medians of {args.repeats} interleaved repeats in one process (the ratio: the "
-            f"median of the per-repeat ratios); made by `{doc['command']}`.\n"
-        )
-        for path, text in (
-            (args.json, json.dumps(doc, indent=2) + "\n"),
-            (args.json.with_suffix(".md"), md),
-        ):
-            tmp = path.with_suffix(path.suffix + ".tmp")
-            tmp.write_text(text)
-            tmp.replace(path)
+        tmp = args.json.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        tmp.replace(args.json)
     return 0 if same_bits else 1
 
 

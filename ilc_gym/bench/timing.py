@@ -13,7 +13,13 @@ import statistics
 import time
 from collections.abc import Callable
 
-__all__ = ["interleaved_medians", "median_ratio", "median_time", "rotating_rounds"]
+__all__ = [
+    "interleaved_medians",
+    "interleaved_times",
+    "median_ratio",
+    "median_time",
+    "rotating_rounds",
+]
 
 
 def median_time(fn: Callable[[], object], repeats: int) -> float:
@@ -26,15 +32,24 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
-def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median seconds per call of each candidate, one call of each per repeat."""
-    times: dict[str, list[float]] = {k: [] for k in fns}
+def interleaved_times(fns: dict[str, Callable[[], object]], repeats: int) -> list[dict[str, float]]:
+    """Seconds per call of each candidate, one call of each per repeat: one dict a repeat
+    (so that ratios can be taken repeat by repeat, :func:`median_ratio`)."""
+    rounds = []
     for _ in range(repeats):
+        row = {}
         for key, fn in fns.items():
             t0 = time.perf_counter()
             fn()
-            times[key].append(time.perf_counter() - t0)
-    return {k: statistics.median(v) for k, v in times.items()}
+            row[key] = time.perf_counter() - t0
+        rounds.append(row)
+    return rounds
+
+
+def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median seconds per call of each candidate, one call of each per repeat."""
+    rounds = interleaved_times(fns, repeats)
+    return {k: statistics.median(r[k] for r in rounds) for k in fns}
 
 
 def rotating_rounds(
