@@ -75,7 +75,7 @@ from agents.study.options import (
     refuse_unless,
 )
 from agents.tuners.hyperparams import tuned_algo
-from agents.tuners.methods import RL_METHODS, file_key, method_type
+from agents.tuners.methods import RL_METHODS, SEQUENTIAL_METHODS, file_key, method_type
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
 from ilc_gym.common.folder import check_not_owned, lock_folder
@@ -89,8 +89,8 @@ ALL_METHODS = (
 )  # fmt: skip
 #: RL agents with the hyperparameters of ``ilc-gym rl-search`` (opt-in: not in the defaults)
 TUNED_METHODS = ("ppo-tuned", "sac-tuned", "td3-tuned")
-#: every method id ``--methods`` accepts
-METHOD_CHOICES = ALL_METHODS + TUNED_METHODS
+#: every method id ``--methods`` accepts (the sequential baselines are opt-in too)
+METHOD_CHOICES = ALL_METHODS + TUNED_METHODS + SEQUENTIAL_METHODS
 #: presets: trial budget per run and seeds
 QUICK = {"budget": 1000, "seeds": [0, 1, 2, 3, 4]}
 FULL = {"budget": 20000, "seeds": [0, 1, 2, 3, 4]}

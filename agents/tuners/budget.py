@@ -45,8 +45,12 @@ from ilc_gym.common.monotone import is_monotone
 
 __all__ = [
     "BudgetExceeded", "BudgetedEnv", "Episodes", "episode_seed", "gain_actions", "make_vec",
-    "play", "replay", "summary",
+    "play", "play_policies", "replay", "summary", "training_seed",
 ]  # fmt: skip
+
+#: the episode counter of training seed 0 (:func:`training_seed`): far above the counter
+#: of any run's fresh episodes (a million episodes is 40 million trials)
+TRAINING_K0 = 1_000_000
 
 
 def episode_seed(seed: int, k: int) -> int:
@@ -56,6 +60,16 @@ def episode_seed(seed: int, k: int) -> int:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(k),))
     return int(ss.generate_state(1, np.uint32)[0])
+
+
+def training_seed(seed: int, i: int) -> int:
+    """Reset seed of training episode ``i`` of a run with seed ``seed``: the seeds a
+    sequential tuner fits a policy on, replayed for every candidate (common random
+    numbers). They are :func:`episode_seed` ``(seed, TRAINING_K0 + i)``, so they never
+    meet the run's fresh episodes nor the referee's evaluation seeds."""
+    if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or i < 0:
+        raise ValueError(f"i must be an integer >= 0, got {i!r}")
+    return episode_seed(seed, TRAINING_K0 + int(i))
 
 
 def _accepts_autoreset_mode(env_id: str) -> bool:
@@ -202,6 +216,27 @@ def replay(
     return play(venv, seeds, horizon, lambda ell, _o: a[:, ell], divergence_bound, options)
 
 
+def play_policies(
+    venv: Any, space: GainSpace, policies: list[Any], seeds: list[list[int]], horizon: int,
+    divergence_bound: float,
+) -> Episodes:  # fmt: skip
+    """:func:`play` of gain policies closed loop (:mod:`agents.tuners.policies`): policy
+    i plays one episode per seed of ``seeds[i]``, all in one batch (``venv`` has
+    ``sum(len(s) for s in seeds)`` sub-envs), episodes in that order."""
+    sizes = [len(s) for s in seeds]
+    cuts = np.cumsum([0, *sizes])
+    for p, n in zip(policies, sizes, strict=True):
+        p.reset(n)
+
+    def act(ell: int, obs: np.ndarray) -> np.ndarray:
+        g = np.concatenate([p.gains(ell, obs[cuts[i] : cuts[i + 1]])
+                            for i, p in enumerate(policies)])  # fmt: skip
+        return gain_actions(space, np.minimum(g, space.g_max))
+
+    flat = [int(x) for s in seeds for x in s]
+    return play(venv, flat, horizon, act, divergence_bound)
+
+
 class BudgetedEnv:
     """Constant-gain episodes of the task ``env_kwargs`` within a budget of env trials.
 
@@ -231,9 +266,15 @@ class BudgetedEnv:
         self.log: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
         self.best_e_max: np.ndarray | None = None
+        self.best_applied: np.ndarray | None = None  # a policy episode's applied gains
         self._vecs: dict[int, Any] = {}
         # the env's own gain space (clipping, rounding, g_max) and thresholds
         self.gain_space, self.monotone_tol, self.divergence_bound = task_constants(self.cfg)
+        env = self.cfg.make()
+        try:
+            self.e_floor = float(env.unwrapped.core.reward_cfg.e_floor)  # [rad]
+        finally:
+            env.close()
 
     # -- plumbing ------------------------------------------------------------------
     def _vec(self, n: int) -> Any:
@@ -304,6 +345,64 @@ class BudgetedEnv:
                 self.best_e_max = ep.e_max[b].copy()
         return ep, entries
 
+    def evaluate_policies(
+        self, policies: list[Any], seeds: list[list[int]] | None = None
+    ) -> tuple[Episodes, list[dict[str, Any]]]:
+        """Episodes of gain policies (:mod:`agents.tuners.policies`), closed loop.
+
+        Policy i plays one fresh episode (the run's next episode seed), or with
+        ``seeds`` one episode per reset seed of ``seeds[i]`` (e.g. the run's
+        :func:`training_seed` s, the same for every candidate). Costs the number of
+        episodes times the horizon, refused before anything runs if it does not fit.
+        Each episode is logged as in :meth:`evaluate`, with ``"policy"`` (the policy's
+        dict) in place of ``"gains"``.
+        """
+        from agents.tuners.policies import as_policy
+
+        pols = [as_policy(p) for p in policies]
+        if not pols:
+            raise ValueError("policies must hold at least one policy")
+        fresh = seeds is None
+        if fresh:
+            n_eps = len(pols)
+        else:
+            if len(seeds) != len(pols) or any(len(s) < 1 for s in seeds):
+                raise ValueError("seeds must hold one non-empty list of reset seeds per policy")
+            n_eps = sum(len(s) for s in seeds)
+        cost = n_eps * self.horizon
+        if cost > self.remaining:
+            raise BudgetExceeded(
+                f"{n_eps} episode(s) of {self.horizon} trials exceed the remaining budget "
+                f"{self.remaining} (budget {self.budget}, spent {self.spent})"
+            )
+        if fresh:
+            ks = list(range(self.n_episodes, self.n_episodes + n_eps))
+            seeds = [[episode_seed(self.seed, k)] for k in ks]
+            self.n_episodes += n_eps
+        spent0 = self.spent
+        self.spent += cost
+        ep = play_policies(self._vec(n_eps), self.gain_space, pols, seeds, self.horizon,
+                           self.divergence_bound)  # fmt: skip
+        entries = []
+        b = 0
+        for p, ss in zip(pols, seeds, strict=True):
+            spec = p.to_dict()
+            for s in ss:
+                entry = {
+                    "episode": len(self.log), "episode_seed": int(s), "policy": spec,
+                    "n_trials": self.horizon, "trials_spent": spent0 + (b + 1) * self.horizon,
+                    "score": float(ep.returns[b]),
+                    **summary(ep.e_max[b], ep.ended_at(b), self.floor_tol),
+                }  # fmt: skip
+                self.log.append(entry)
+                entries.append(entry)
+                if self.best is None or entry["score"] > self.best["score"]:
+                    self.best = entry
+                    self.best_e_max = ep.e_max[b].copy()
+                    self.best_applied = ep.gains[b].copy()
+                b += 1
+        return ep, entries
+
     def charge_replayed(self, entry: dict[str, Any], e_max: np.ndarray) -> None:
         """Count and log an episode run earlier (a resumed study), without running it.
 
@@ -334,6 +433,14 @@ class BudgetedEnv:
             raise BudgetExceeded(
                 f"{method}: budget {self.budget} is below one episode of {self.horizon} trials"
             )
+        if "policy" in self.best:  # a policy episode: the policy, and the gains it applied
+            return TuningResult(
+                method=method, seed=self.seed, gains=np.asarray(self.best_applied),
+                e_max=np.asarray(self.best_e_max), diverged_at=self.best["diverged_at"],
+                trials_spent=self.spent, budget=self.budget, wall_time=wall_time, log=self.log,
+                extra={"episode_seed": self.best["episode_seed"], **dict(extra or {})},
+                policy=self.best["policy"],
+            )  # fmt: skip
         return TuningResult(
             method=method,
             seed=self.seed,
@@ -346,6 +453,49 @@ class BudgetedEnv:
             log=self.log,
             extra={"episode_seed": self.best["episode_seed"], **dict(extra or {})},
         )
+
+    def answer_result(
+        self, answer: object, method: str, wall_time: float, extra: dict | None = None
+    ) -> TuningResult:
+        """The result of a tuner's own answer (gains (4,), or a gain policy or its dict):
+        ``e_max`` and the applied gains of the best-scoring episode that played it, if
+        one did (else empty, and the answer's gains as they are)."""
+        from agents.tuners.policies import ConstantGains, GainPolicy
+
+        if isinstance(answer, (GainPolicy, dict)):
+            from agents.tuners.policies import as_policy
+
+            pol = as_policy(answer)
+            spec = pol.to_dict()
+            if isinstance(pol, ConstantGains):
+                answer, spec = pol.value, None
+        else:
+            spec = None
+        base = {"trials_spent": self.spent, "budget": self.budget, "wall_time": wall_time,
+                "log": self.log, "method": method, "seed": self.seed}  # fmt: skip
+        if spec is None:
+            g = validate_gains(answer, parameter="the tuner's answer")
+            gain_actions(self.gain_space, g[None])  # raises above g_max
+            played = [e for e in self.log if e.get("gains") == [float(x) for x in g]]
+            best = max(played, key=lambda e: e["score"], default=None)
+            keep = best is not None and best is self.best
+            return TuningResult(
+                **base, gains=g, e_max=np.asarray(self.best_e_max) if keep else np.zeros(0),
+                diverged_at=None if best is None else best["diverged_at"],
+                extra={**({"episode_seed": best["episode_seed"]} if best else {}),
+                       **dict(extra or {})},
+            )  # fmt: skip
+        played = [e for e in self.log if e.get("policy") == spec]
+        best = max(played, key=lambda e: e["score"], default=None)
+        keep = best is not None and best is self.best
+        return TuningResult(
+            **base, gains=np.asarray(self.best_applied) if keep else np.zeros((0, 4)),
+            e_max=np.asarray(self.best_e_max) if keep else np.zeros(0),
+            diverged_at=None if best is None else best["diverged_at"],
+            extra={**({"episode_seed": best["episode_seed"]} if best else {}),
+                   **dict(extra or {})},
+            policy=spec,
+        )  # fmt: skip
 
 
 def summary(e_max: np.ndarray, ended_at: int | None, floor_tol: float) -> dict[str, Any]:

@@ -1,7 +1,8 @@
 """One evaluation function that scores every tuning result the same way, on the env.
 
 :func:`evaluate` accepts a :class:`~agents.tuners.protocol.TuningResult`, plain gains (4,), a
-gain schedule (n_trials, 4), or anything with SB3's
+gain schedule (n_trials, 4), a gain policy (:mod:`agents.tuners.policies`, played closed
+loop, as a result's ``policy`` is), or anything with SB3's
 ``predict(obs, deterministic=True)`` (a trained model), and returns the same
 metrics for all of them. Everything runs on the env (``env_id``, default
 ``TT3000ILC-v0``) through the tuners' own path, :func:`agents.tuners.budget.play`: gains and
@@ -25,10 +26,11 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.tuners.budget import Episodes, make_vec, play, replay, summary
+from agents.tuners.budget import Episodes, make_vec, play, play_policies, replay, summary
+from agents.tuners.policies import GainPolicy, as_policy
 from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
 
-__all__ = ["PolicyPredictor", "evaluate", "rollout_episodes", "rollout_policy"]
+__all__ = ["PolicyPredictor", "evaluate", "policy_episodes", "rollout_episodes", "rollout_policy"]
 
 
 @runtime_checkable
@@ -71,6 +73,21 @@ def rollout_episodes(
         venv.close()
 
 
+def policy_episodes(policy: GainPolicy | dict, cfg: EnvConfig, seeds: list[int]) -> Episodes:
+    """Episodes of a gain policy (or its dict) closed loop, one per reset seed, in one
+    batch on the env's absolute action mode (not charged: the referee's path)."""
+    pol = as_policy(policy)
+    if cfg.env_kwargs.get("action_mode", "absolute") != "absolute":
+        cfg = EnvConfig.from_env_kwargs({**cfg.env_kwargs, "env_id": cfg.env_id,
+                                         "action_mode": "absolute"}, check=False)  # fmt: skip
+    space, _, bound = task_constants(cfg)
+    venv = make_vec(cfg, len(seeds))
+    try:
+        return play_policies(venv, space, [pol], [list(seeds)], cfg.horizon, bound)
+    finally:
+        venv.close()
+
+
 def _metrics(ep: Episodes, gains: np.ndarray, floor_tol: float) -> dict[str, Any]:
     e = ep.e_max[0]
     s = summary(e, ep.ended_at(0), floor_tol)
@@ -90,7 +107,7 @@ def _metrics(ep: Episodes, gains: np.ndarray, floor_tol: float) -> dict[str, Any
 
 
 def evaluate(
-    result_or_policy: TuningResult | PolicyPredictor | np.ndarray | list | tuple,
+    result_or_policy: TuningResult | GainPolicy | dict | PolicyPredictor | np.ndarray | list,
     env_kwargs: dict[str, Any] | None = None,
     n_trials: int | None = None,
     *,
@@ -117,7 +134,12 @@ def evaluate(
         kw["budget"] = int(n_trials)
     obj = result_or_policy
     if isinstance(obj, TuningResult):
-        obj = obj.gains
+        obj = obj.gains if obj.policy is None else obj.policy
+    if isinstance(obj, (GainPolicy, dict)):
+        cfg = EnvConfig.from_env_kwargs({**kw, "action_mode": "absolute"})
+        _, tol, _ = task_constants(cfg)
+        ep = policy_episodes(obj, cfg, [eval_seed])
+        return _metrics(ep, ep.gains[0], tol)
     if not isinstance(obj, (np.ndarray, list, tuple)) and isinstance(obj, PolicyPredictor):
         cfg = EnvConfig.from_env_kwargs(kw)
         _, tol, _ = task_constants(cfg)

@@ -3,7 +3,9 @@
 The ids are those of ``ilc-gym tune --method`` and ``compare --methods``: heuristic,
 grid, optuna-tpe/-cmaes/-gp, the RL agents ppo/sac/td3 with their default
 hyperparameters and ppo-tuned/sac-tuned/td3-tuned with those ``ilc-gym rl-search``
-found. Optuna and the RL agents are imported when asked for (they need the ``tune``
+found; cmaes-constant/-schedule/-switch, CMA-ES fits of constant gains, a two-phase
+schedule and a closed-loop switch rule on training seeds (:mod:`agents.tuners.sequential`).
+Optuna and the RL agents are imported when asked for (they need the ``tune``
 and ``rl`` extras). Any other method is a tuner from outside the package
 (:mod:`agents.tuners.plugins`): ``module.path:Name``, an installed entry point of the
 group ``ilc_gym.tuners``, or (in Python) a tuner class or object, run by the referee
@@ -20,13 +22,17 @@ from typing import Any
 from agents.tuners.protocol import Tuner, TuningResult
 
 __all__ = [
-    "METHODS", "RL_METHODS", "check_method", "file_key", "make_tuner", "method_type", "run_tuner",
+    "METHODS", "RL_METHODS", "SEQUENTIAL_METHODS", "check_method", "file_key", "make_tuner",
+    "method_type", "run_tuner",
 ]  # fmt: skip
 
 METHODS = (
     "heuristic", "grid", "optuna-tpe", "optuna-cmaes", "optuna-gp", "ppo", "sac", "td3",
-    "ppo-tuned", "sac-tuned", "td3-tuned",
+    "ppo-tuned", "sac-tuned", "td3-tuned", "cmaes-constant", "cmaes-schedule", "cmaes-switch",
 )  # fmt: skip
+#: the sequential baselines (:mod:`agents.tuners.sequential`), and the constant gains
+#: fitted the same way
+SEQUENTIAL_METHODS = ("cmaes-constant", "cmaes-schedule", "cmaes-switch")
 #: RL method ids: the default hyperparameters, and those ``ilc-gym rl-search`` tuned
 RL_METHODS = ("ppo", "sac", "td3", "ppo-tuned", "sac-tuned", "td3-tuned")
 
@@ -100,6 +106,10 @@ def make_tuner(
         from agents.tuners.optuna_tuner import OptunaTuner
 
         return OptunaTuner(method.split("-")[1], storage=storage, out_dir=out_dir)
+    if method in SEQUENTIAL_METHODS:
+        from agents.tuners.sequential import SequentialTuner
+
+        return SequentialTuner(method.removeprefix("cmaes-"))  # type: ignore[return-value]
     if method in RL_METHODS:
         from agents.tuners.rl import RLTuner
 

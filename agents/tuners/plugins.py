@@ -11,14 +11,18 @@ A method is named in one of three ways (``--method`` of ``tune``, ``compare``,
 The object found is a class (instantiated with no arguments) or an instance, with a
 ``search(task)`` method (:class:`TaskTuner`). It never builds an env itself: the
 referee (:func:`referee`) builds the task, a :class:`Task`, and the tuner plays
-episodes of constant gains through :meth:`Task.evaluate`, which charges each episode
+episodes of constant gains through :meth:`Task.evaluate`, or of gain policies (gains
+from the trial index and the observation, :mod:`agents.tuners.policies`) through
+:meth:`Task.play`, each of which charges each episode
 ``horizon`` trials on the env's own batched path
 (:class:`agents.tuners.budget.BudgetedEnv`, the path of the built-in heuristic, grid and
 Optuna tuners, episode k reset with ``episode_seed(seed, k)``). A batch that does not
 fit in what is left runs the episodes that fit, then stops the tuner
 (:class:`BudgetSpent`) and charges it the whole budget, whatever it does next. The
-result is the best-scoring episode the tuner played (ties: the earlier), as for the
-built-in black-box tuners; the referee's evaluation afterwards is not charged.
+result is what ``search`` returns (gains (4,) or a gain policy: the tuner's answer,
+e.g. the candidate with the best mean over its training seeds), or if it returns
+None the best-scoring episode it played (ties: the earlier), as for the built-in
+black-box tuners; the referee's evaluation afterwards is not charged.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.tuners.budget import BudgetedEnv
+from agents.tuners.budget import BudgetedEnv, training_seed
 from agents.tuners.protocol import BudgetExceeded, TuningResult
 
 __all__ = [
@@ -59,7 +63,7 @@ class TaskTuner(Protocol):
 
     name: str
 
-    def search(self, task: Task) -> None: ...
+    def search(self, task: Task) -> object | None: ...
 
 
 class Task:
@@ -80,6 +84,9 @@ class Task:
         self.horizon = self._benv.horizon
         self.gain_space = self._benv.gain_space
         self.env_id = self._benv.cfg.env_id
+        #: [rad] the env's error floor (one encoder count on the digital task): the scale
+        #: of a switch rule's threshold
+        self.e_floor = self._benv.e_floor
         self.stopped = False
 
     @property
@@ -127,6 +134,37 @@ class Task:
                 f"budget of {self.budget}: stopped and charged the whole budget"
             )
         return returns
+
+    def training_seeds(self, n: int) -> list[int]:
+        """``n`` reset seeds to fit a policy on, the same for every candidate (common
+        random numbers): :func:`agents.tuners.budget.training_seed` ``(seed, i)``, disjoint
+        from the run's fresh episodes and from the referee's evaluation seeds."""
+        return [training_seed(self.seed, i) for i in range(int(n))]
+
+    def play(self, policies: list[object], seeds: list[int] | None = None) -> np.ndarray:
+        """Returns of gain policies played closed loop (:mod:`agents.tuners.policies`:
+        a :class:`~agents.tuners.policies.GainPolicy`, its dict, or constant gains (4,)).
+
+        Without ``seeds``: one fresh episode per policy, returns (P,). With ``seeds``
+        (e.g. :meth:`training_seeds`): every policy plays one episode per seed, returns
+        (P, len(seeds)). Costs the number of episodes times ``horizon``; a batch that
+        does not fit stops the tuner as :meth:`evaluate_gains` does (none of it runs).
+        """
+        if self.stopped:
+            raise BudgetSpent(f"the budget of {self.budget} trials is spent")
+        pols = list(policies)
+        n_each = 1 if seeds is None else len(seeds)
+        if len(pols) * n_each > self.max_episodes:
+            self.stopped = True
+            self._benv.spent = self.budget
+            raise BudgetSpent(
+                f"{len(pols) * n_each} episode(s) of {self.horizon} trials asked for, "
+                f"{self.max_episodes} fit in the budget of {self.budget}: stopped and charged "
+                "the whole budget"
+            )
+        per = None if seeds is None else [[int(x) for x in seeds] for _ in pols]
+        ep, _ = self._benv.evaluate_policies(pols, per)
+        return ep.returns if seeds is None else ep.returns.reshape(len(pols), n_each)
 
     def close(self) -> None:
         self._benv.close()
@@ -188,11 +226,14 @@ def referee(
     below one episode, or a tuner that asked for nothing it could afford)."""
     t0 = time.perf_counter()
     task = Task(env_kwargs, budget, seed)
+    answer = None
     try:
-        tuner.search(task)  # type: ignore[attr-defined]
+        answer = tuner.search(task)  # type: ignore[attr-defined]
     except BudgetSpent:
         pass  # stopped by the referee: what it played stands, charged the whole budget
     finally:
         task.close()
     extra = {"tuner": getattr(tuner, "name", type(tuner).__name__), "stopped": task.stopped}
+    if answer is not None:  # the tuner's own answer: gains or a policy
+        return task._benv.answer_result(answer, method, time.perf_counter() - t0, extra=extra)
     return task._benv.result(method, time.perf_counter() - t0, extra=extra)

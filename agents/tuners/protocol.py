@@ -128,9 +128,9 @@ def registered_kwargs(env_id: str) -> dict[str, Any]:
 class TuningResult:
     """What every tuner returns.
 
-    ``gains`` is (Kp, Kv, Lp, Lv), shape (4,), or for an RL policy the gain
-    schedule it applied over the horizon, shape (n_trials, 4). ``e_max`` is the
-    e_l^max history of the final learning run with those gains. ``log`` lists what
+    ``gains`` is (Kp, Kv, Lp, Lv), shape (4,), or for an RL policy or a gain policy
+    (``policy``) the gain schedule it applied over the horizon, shape (n_trials, 4).
+    ``e_max`` is the e_l^max history of the final learning run with those gains. ``log`` lists what
     the tuner tried (one dict per run or RL episode, with cumulative
     ``trials_spent`` and ``score``). ``wall_time`` [s] is informative only: it is
     never part of any determinism comparison.
@@ -146,6 +146,14 @@ class TuningResult:
     log: list[dict[str, Any]] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
     diverged_at: int | None = None
+    #: a sequential tuner's answer: the dict of a gain policy
+    #: (:func:`agents.tuners.policies.policy_from_dict`), played closed loop by the
+    #: referee; then ``gains`` is the schedule it applied in ``e_max``'s episode
+    policy: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        if self.policy is not None and not isinstance(self.policy, dict):
+            self.policy = self.policy.to_dict()  # a GainPolicy object
 
     @property
     def is_schedule(self) -> bool:
@@ -163,6 +171,8 @@ class TuningResult:
             "log": self.log,
             "extra": self.extra,
         }
+        if self.policy is not None:  # only then: constant-gain results keep their bytes
+            d["policy"] = self.policy
         if include_wall_time:
             d["wall_time"] = float(self.wall_time)
         return d
@@ -180,6 +190,7 @@ class TuningResult:
             log=list(d.get("log", [])),
             extra=dict(d.get("extra", {})),
             diverged_at=d.get("diverged_at"),
+            policy=d.get("policy"),
         )
 
     def save(self, path: str | Path) -> Path:

@@ -196,7 +196,8 @@ class RLTuner:
 
     Args:
         algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
-        action_mode: the env's ``"absolute"`` or ``"increment"`` mode.
+        action_mode: the env's ``"absolute"``, ``"increment"`` or ``"residual"`` mode (the
+            residual mode needs ``base_gains`` among the env kwargs).
         hyperparams: overrides of the YAML entry (e.g. ``{"policy_kwargs": {"net_arch": [16]}}``).
         out_dir: where logs (CSV) and ``model.zip`` go (nothing is written without it).
         tensorboard: a folder: log the training curves to TensorBoard event files in
@@ -245,7 +246,8 @@ class RLTuner:
             )
         self.torch_threads = torch_threads
         base = f"{algo}-tuned" if self.tuned else algo
-        self.name = base if action_mode == "absolute" else f"{base}-inc"
+        suffix = {"absolute": "", "increment": "-inc", "residual": "-res"}[action_mode]
+        self.name = base + suffix
         self.overrides = dict(hyperparams or {})
         self.out_dir = None if out_dir is None else Path(out_dir)
         #: True: TensorBoard next to the CSV log; a folder: one run folder in it per tune()

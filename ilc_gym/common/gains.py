@@ -94,6 +94,13 @@ class GainSpace:
         x = 0.5 * (a + 1.0)
         return self.g_max * np.expm1(self._rate * x) / self._span
 
+    def coords(self, gains: np.ndarray) -> np.ndarray:
+        """The float64 coordinates of gains (..., 4) in [0, g_max], unchecked and
+        elementwise (the env's residual action mode, on its hot path)."""
+        x = np.log1p(gains / self.g_max * self._span)
+        x /= self._rate
+        return 2.0 * x - 1.0
+
     def to_action(self, gains: object) -> np.ndarray:
         """The action (float32, (4,)) that maps to ``gains``; gains above g_max raise."""
         g = validate_gains(gains)

@@ -207,6 +207,7 @@ ENV_RANGES: dict[str, Range] = {
     "g_max": Range(0.0, 1e6, low_open=True, doc="upper end of every gain [1/s^2, 1/s]"),
     "decades": Range(0.01, 12.0, doc="decades of log spacing of the gain map"),
     "increment_scale": Range(0.0, 2.0, low_open=True, doc="action-to-coordinate step"),
+    "residual_decades": Range(0.0, 3.0, low_open=True, doc="residual action's reach [decades]"),
     "mismatch_heldout_n": Range(1, 10_000, integer=True, doc="size of the held-out set"),
 }
 

@@ -100,7 +100,7 @@ CONTINUOUS_E_FLOOR = 1e-5
 IDEAL_SENSOR_E_FLOOR = 1e-6
 #: Trials per episode unless told otherwise (the paper's runs are 20 to 80 trials).
 DEFAULT_BUDGET = 40
-ACTION_MODES = ("absolute", "increment")
+ACTION_MODES = ("absolute", "increment", "residual")
 #: ``mismatch_split``: fresh draws from the env's RNG, or the fixed held-out set.
 MISMATCH_SPLITS = ("train", "heldout")
 #: The keys ``reset(options=...)`` understands (anything else is a typo and raises).
@@ -186,6 +186,8 @@ class EnvCore:
         rise_cap: float = 10.0,
         monotone_tol: float | None = None,
         increment_scale: float = 0.1,
+        base_gains: list[float] | None = None,
+        residual_decades: float = 1.0,
         initial_gains: list[float] | str | None = None,
         g_max: float = 20.0,
         decades: float = 3.0,
@@ -206,6 +208,13 @@ class EnvCore:
         self.increment = action_mode == "increment"
         self.budget = int(check_range(budget, "budget"))
         self.increment_scale = float(check_range(increment_scale, "increment_scale"))
+        self.residual = action_mode == "residual"
+        self.residual_decades = float(check_range(residual_decades, "residual_decades"))
+        if self.residual and base_gains is None:
+            raise ValueError("base_gains: action_mode='residual' needs base_gains [Kp, Kv, Lp, Lv]")
+        if base_gains is not None and not self.residual:
+            raise ValueError("base_gains needs action_mode='residual'")
+        self._base_gains = base_gains
         self.terminate_on_limit = check_bool(terminate_on_limit, "terminate_on_limit")
         self.digital = check_choice(controller, "controller", CONTROLLERS) == "digital"
         digital_kw = {
@@ -256,6 +265,11 @@ class EnvCore:
         #: [rad] tolerance of info["monotone"] (default 2 e_floor, reward.MONOTONE_TOL_FACTOR)
         self.monotone_atol = self.reward_cfg.monotone_atol
         self.space = GainSpace(g_max=g_max, decades=decades)
+        if self.residual:  # [1/s^2 or 1/s] checked against the box
+            self.base_gains = validate_gains(self._base_gains, parameter="base_gains")
+            if np.any(self.base_gains > self.space.g_max) or np.any(self.base_gains <= 0):
+                raise ValueError(f"base_gains must be in (0, g_max = {self.space.g_max}], got "
+                                 f"{self.base_gains.tolist()}")  # fmt: skip
         self.random_initial = isinstance(initial_gains, str)
         if self.random_initial and initial_gains != "random":
             raise ValueError(
@@ -454,6 +468,9 @@ class EnvCore:
         a = np.maximum(np.minimum(action, 1.0), -1.0)  # clip; faster than np.clip
         if self.increment:
             return np.maximum(np.minimum(coords + self.increment_scale * a, 1.0), -1.0)
+        if self.residual:  # gains = base * 10**(residual_decades * a), kept in the box
+            g = np.minimum(self.base_gains * 10.0 ** (self.residual_decades * a), self.space.g_max)
+            return self.space.coords(g)
         return a
 
     def score(

@@ -90,6 +90,11 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     With ``action_mode="absolute"`` (default) the action is the gains' coordinates.
     With ``action_mode="increment"`` the coordinates become
     ``clip(c + increment_scale * a, -1, 1)`` from the current coordinates ``c``.
+    With ``action_mode="residual"`` the action is a bounded log-factor around fixed
+    ``base_gains``: the gains are ``min(base_gains * 10**(residual_decades * a), g_max)``
+    (``residual_decades`` 1.0: a in [-1, 1] reaches one decade either way), so action 0
+    plays the base gains (e.g. the task's best constants) and a policy learns a
+    correction to them.
     A finite action outside [-1, 1] is clipped to [-1, 1] (no error). A NaN or inf
     entry, or a shape other than (4,), raises ``ValueError``.
 
@@ -169,8 +174,10 @@ class TT3000ILCEnv(gym.Env[np.ndarray, np.ndarray]):
     value raises ``ValueError`` naming the argument. Every option beyond the paper
     is off by default, and then the numbers are the nominal ones bit for bit.
 
-    - ``action_mode``: "absolute" (default) | "increment"; ``increment_scale`` (0.1),
-      ``initial_gains`` (None | [Kp, Kv, Lp, Lv] | "random").
+    - ``action_mode``: "absolute" (default) | "increment" | "residual";
+      ``increment_scale`` (0.1), ``base_gains`` ([Kp, Kv, Lp, Lv], residual mode only,
+      required there), ``residual_decades`` (1.0, in (0, 3]), ``initial_gains``
+      (None | [Kp, Kv, Lp, Lv] | "random").
     - ``budget``: trials per episode (40, at most 1e6); it is the episode length.
     - Every numeric setting is checked against its documented range
       (:data:`ilc_gym.common.validate.ENV_RANGES`: e.g. ``e_floor`` in [1e-12, 1] rad,
