@@ -179,6 +179,8 @@ def run_job(
         "peak_e_max": ev["peak_e_max"], "monotone_tol": ev["monotone_tol"],
         "gains": (g[-1] if g.ndim == 2 else g).tolist(), "curve": _curve(res.log),
         "wall_time": time.perf_counter() - t0,
+        # a sequential tuner's answer (others: no key, so their records keep their bytes)
+        **({"policy": res.policy} if res.policy is not None else {}),
         # a -tuned method's hyperparameter file (checked on resume; others: no key)
         **({"hyperparams_sha256": res.extra["hyperparams_sha256"]}
            if "hyperparams_sha256" in res.extra else {}),

@@ -430,9 +430,9 @@ class BudgetedEnv:
     def result(self, method: str, wall_time: float, extra: dict | None = None) -> TuningResult:
         """A constant-gain tuner's result: the best-scoring episode it paid for."""
         if self.best is None:
-            raise BudgetExceeded(
-                f"{method}: budget {self.budget} is below one episode of {self.horizon} trials"
-            )
+            why = (f"budget {self.budget} is below one episode of {self.horizon} trials"
+                   if self.budget < self.horizon else "it played no episode")  # fmt: skip
+            raise BudgetExceeded(f"{method}: {why}")
         if "policy" in self.best:  # a policy episode: the policy, and the gains it applied
             return TuningResult(
                 method=method, seed=self.seed, gains=np.asarray(self.best_applied),

@@ -66,7 +66,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
 #: numbers were made with the default. The ``-tuned`` methods use 1 thread throughout,
 #: as their search did.
 DEFAULT_TORCH_THREADS: dict[str, int | None] = {"ppo": 1, "sac": 1, "td3": 1}
-ACTION_MODES = ("absolute", "increment")
+ACTION_MODES = ("absolute", "increment", "residual")
 
 
 def load_hyperparams(

@@ -18,7 +18,9 @@ Each candidate is played on the same ``n_train`` training episodes
 split each seed is also a training robot), and scored by its mean return over them.
 CMA-ES (the ``cmaes`` package, Optuna's CMA-ES backend, ask/tell, seeded with the run's
 seed) runs generations of ``popsize`` candidates as one batched env call, as long as a
-whole generation fits in the budget. The answer is the candidate with the best
+whole generation fits in the budget (a budget below :data:`MIN_GENERATIONS` generations
+uses fewer training episodes per candidate, down to one, then fewer candidates; below
+two episodes it plays the start once). The answer is the candidate with the best
 training mean (ties: the earlier), so the referee judges the policy on episodes it was
 not fitted on.
 
@@ -43,6 +45,9 @@ __all__ = ["KINDS", "SequentialConfig", "SequentialTuner", "decode"]
 KINDS = {"constant": 4, "schedule": 9, "switch": 9}
 #: a switch rule's threshold spans 10**0 .. 10**THRESHOLD_DECADES e_floor
 THRESHOLD_DECADES = 2.0
+#: a budget below this many generations of ``popsize x n_train`` episodes fits on fewer
+#: training episodes (down to one) and, below one episode per candidate, fewer candidates
+MIN_GENERATIONS = 3
 
 
 @dataclass(frozen=True)
@@ -95,12 +100,22 @@ class SequentialTuner:
         mean = np.concatenate([start] * (1 if dim == 4 else 2) + ([[0.5]] if dim == 9 else []))
         bounds = np.array([[-1.0, 1.0]] * (dim - (dim == 9)) + ([[0.0, 1.0]] if dim == 9 else []))
         popsize = cfg.popsize or 4 + int(3 * math.log(dim))
+        n_train = cfg.n_train
+        if task.max_episodes < MIN_GENERATIONS * popsize * n_train:  # a small budget
+            n_train = max(1, task.max_episodes // (MIN_GENERATIONS * popsize))
+            popsize = max(2, min(popsize, task.max_episodes // n_train))
+        if task.max_episodes < popsize * n_train:  # not one generation: play the start
+            if task.max_episodes < 1:
+                return None  # nothing played: the referee reports the budget
+            first = decode(self.kind, mean, space, task.horizon, task.e_floor)
+            task.play([first])
+            return first
         opt = CMA(mean=mean, sigma=cfg.sigma0, bounds=bounds, seed=task.seed,
                   population_size=popsize)  # fmt: skip
-        seeds = task.training_seeds(cfg.n_train)
+        seeds = task.training_seeds(n_train)
         best: tuple[float, GainPolicy] | None = None
         gen = 0
-        while task.max_episodes >= popsize * cfg.n_train:
+        while task.max_episodes >= popsize * n_train:
             if cfg.max_generations is not None and gen >= cfg.max_generations:
                 break
             xs = [opt.ask() for _ in range(popsize)]

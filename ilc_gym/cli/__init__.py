@@ -32,6 +32,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "agents.study.headroom",
         "robot family: per-draw oracles vs robust gains vs tuners",
     ),
+    "sequential": (
+        "agents.study.sequential",
+        "gain schedules and switch rules against the best constants, held out",
+    ),
     "rl-search": (
         "agents.study.rl_search",
         "Optuna search of PPO/SAC/TD3 hyperparameters (rl-zoo3 way)",
