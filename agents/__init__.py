@@ -4,7 +4,10 @@ One protocol (:mod:`agents.tuners.protocol`): every tuner is called as
 ``tuner.tune(budget, seed, env_kwargs)`` and returns a :class:`TuningResult`, scored by
 one referee, :func:`evaluate`. The tuners and the referee are importable from here
 (``agents.GridTuner``), wherever their modules live; the optional ones (Optuna, the RL
-agents, which need the ``tune`` and ``rl`` extras) are imported on first use.
+agents, which need the ``tune`` and ``rl`` extras) are imported on first use. So are
+the protocol of an outside tuner (:class:`Task`, :class:`TaskTuner`, :class:`BudgetSpent`,
+:func:`load_tuner`), :func:`run_tuner` (one tuner run by method id) and the normalized
+score of the studies (:func:`normalized_score`, :func:`references`).
 
 Layout: :mod:`agents.tuners` (the protocol, the trial budget, the tuners, the referee,
 the env presets), :mod:`agents.study` (the commands that run studies over them, their
@@ -18,6 +21,7 @@ from typing import Any
 
 __all__ = [
     "BudgetExceeded",
+    "BudgetSpent",
     "EnvConfig",
     "GridConfig",
     "GridTuner",
@@ -26,10 +30,16 @@ __all__ = [
     "OptunaTuner",
     "PolicyPredictor",
     "RLTuner",
+    "Task",
+    "TaskTuner",
     "Tuner",
     "TuningResult",
     "evaluate",
+    "load_tuner",
     "make_tuner",
+    "normalized_score",
+    "references",
+    "run_tuner",
 ]
 
 #: public name -> the module that defines it
@@ -47,6 +57,13 @@ _HOMES = {
     "PolicyPredictor": "agents.tuners.evaluate",
     "evaluate": "agents.tuners.evaluate",
     "make_tuner": "agents.tuners.methods",
+    "run_tuner": "agents.tuners.methods",
+    "BudgetSpent": "agents.tuners.plugins",
+    "Task": "agents.tuners.plugins",
+    "TaskTuner": "agents.tuners.plugins",
+    "load_tuner": "agents.tuners.plugins",
+    "normalized_score": "agents.study.scores",
+    "references": "agents.study.scores",
 }
 
 

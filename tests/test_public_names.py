@@ -60,3 +60,40 @@ def test_the_sb3_adapter_keeps_its_readme_path():
     if importlib.util.find_spec("stable_baselines3") is None:
         pytest.skip("stable_baselines3 is not installed")
     assert callable(importlib.import_module("agents.sb3_vec").make_sb3_vec_env)
+
+
+@pytest.mark.parametrize("name", agents.__all__)
+def test_each_name_of_agents_all_resolves_to_its_home_module(name):
+    if name in ("OptunaTuner", "RLTuner"):
+        extra = {"OptunaTuner": "optuna", "RLTuner": "stable_baselines3"}[name]
+        if importlib.util.find_spec(extra) is None:
+            pytest.skip(f"{extra} is not installed")
+    home = importlib.import_module(agents._HOMES[name])
+    assert getattr(agents, name) is getattr(home, name)
+    assert name in home.__all__
+
+
+def test_the_plugin_protocol_runner_and_scores_are_top_level_names():
+    from agents.study.scores import normalized_score, references
+    from agents.tuners.methods import run_tuner
+    from agents.tuners.plugins import BudgetSpent, Task, TaskTuner, load_tuner
+
+    assert agents.Task is Task and agents.TaskTuner is TaskTuner
+    assert agents.BudgetSpent is BudgetSpent
+    assert issubclass(agents.BudgetSpent, agents.BudgetExceeded)
+    assert agents.load_tuner is load_tuner and agents.run_tuner is run_tuner
+    assert agents.normalized_score is normalized_score and agents.references is references
+    refs = agents.references()
+    task = "TT3000DigitalILC-v0"
+    assert agents.normalized_score(task, refs[task]["centre"]) == pytest.approx(0.0)
+    assert agents.normalized_score(task, refs[task]["best"]) == pytest.approx(1.0)
+
+
+def test_import_agents_imports_none_of_its_modules():
+    import subprocess
+    import sys
+
+    code = ("import sys, agents; print(sorted(m for m in sys.modules "
+            "if m.startswith(('agents.', 'numpy', 'gymnasium', 'ilc_gym'))))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -50,7 +50,8 @@ ENTRY_POINT_GROUP = "ilc_gym.tuners"
 
 class BudgetSpent(BudgetExceeded):
     """The tuner asked for more trials than were left: it is stopped and charged the
-    whole budget (raised by :meth:`Task.evaluate`, caught by :func:`referee`)."""
+    whole budget (raised by :meth:`Task.evaluate`, caught by the referee,
+    :func:`agents.tuners.plugins.referee`)."""
 
 
 @runtime_checkable
