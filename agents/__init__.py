@@ -7,7 +7,8 @@ one referee, :func:`evaluate`. The tuners and the referee are importable from he
 agents, which need the ``tune`` and ``rl`` extras) are imported on first use. So are
 the protocol of an outside tuner (:class:`Task`, :class:`TaskTuner`, :class:`BudgetSpent`,
 :func:`load_tuner`), :func:`run_tuner` (one tuner run by method id) and the normalized
-score of the studies (:func:`normalized_score`, :func:`references`).
+score of the studies (:func:`normalized_score`, :func:`references`) and the loader of
+their committed runs (:func:`load_runs`).
 
 Layout: :mod:`agents.tuners` (the protocol, the trial budget, the tuners, the referee,
 the env presets), :mod:`agents.study` (the commands that run studies over them, their
@@ -35,6 +36,7 @@ __all__ = [
     "Tuner",
     "TuningResult",
     "evaluate",
+    "load_runs",
     "load_tuner",
     "make_tuner",
     "normalized_score",
@@ -62,6 +64,7 @@ _HOMES = {
     "Task": "agents.tuners.plugins",
     "TaskTuner": "agents.tuners.plugins",
     "load_tuner": "agents.tuners.plugins",
+    "load_runs": "agents.study.archive",
     "normalized_score": "agents.study.scores",
     "references": "agents.study.scores",
 }

@@ -49,6 +49,7 @@ __all__ = [
     "check_out_dir",
     "check_tuned_result",
     "prepare_out",
+    "read_job_file",
     "write_json_atomic",
 ]
 
@@ -152,6 +153,29 @@ def write_json_atomic(path: str | Path, obj: Any) -> Path:
 def _sha256(job: dict[str, Any], data: Any) -> str:
     blob = json.dumps({"job": job, "data": data}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def read_job_file(path: str | Path) -> tuple[Any, dict[str, Any] | None]:
+    """``(result, job)`` of one job file, whichever of its two layouts it has.
+
+    A checked file (``format`` :data:`JOB_FORMAT`) gives its ``data`` and ``job`` after
+    its checksum is verified; a file from before job files were checked (the bare
+    result, no ``format``) gives itself and None. Raises ValueError for a file that
+    does not parse, has another ``format`` or fails its checksum. Reading moves nothing
+    (:class:`JobStore` is what sets a bad file aside).
+    """
+    text = Path(path).read_text()
+    try:
+        d = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"{path} does not parse ({exc})") from None
+    if not (isinstance(d, dict) and "format" in d):
+        return d, None
+    if d["format"] != JOB_FORMAT or not {"job", "data", "sha256"} <= set(d):
+        raise ValueError(f"{path} is not a job file of format {JOB_FORMAT}")
+    if d["sha256"] != _sha256(d["job"], d["data"]):
+        raise ValueError(f"{path} fails its checksum (edited or damaged)")
+    return d["data"], d["job"]
 
 
 def _version() -> str:

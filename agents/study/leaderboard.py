@@ -1,8 +1,9 @@
 """``ilc-gym leaderboard``: your ladder runs against the committed baselines, normalized.
 
 Reads ladder folders (``ilc-gym ladder --out DIR``: ``ladder.json``, else the finished
-``jobs/*.json`` of a partial one) and, unless ``--no-archive``, the committed baseline
-ladders (experiments/results/ladder_digital and ladder_v0 of a source checkout), without
+``jobs/*.json`` of a partial one; one run's fields are described in docs/archive.md)
+and, unless ``--no-archive``, the committed baseline ladders
+(experiments/results/ladder_digital and ladder_v0 of a source checkout), without
 rerunning anything. Every run is put on the normalized score of its task (version of
 agents/study/scores.json: 0 the centre of the action box, 1 the best known policy); a
 folder whose task has no references (other env kwargs) is skipped, and said so.
@@ -33,7 +34,8 @@ from typing import Any
 import numpy as np
 
 from agents.study import scores, stats
-from agents.study.jobstore import atomic_write_text, write_json_atomic
+from agents.study.archive import RUN_SCHEMA_VERSION, check_run
+from agents.study.jobstore import atomic_write_text, read_job_file, write_json_atomic
 from ilc_gym.common.cli import Parser, UsageError, guarded
 
 __all__ = ["ARCHIVE", "collect", "ecdf", "main", "table"]
@@ -51,7 +53,17 @@ def _records(folder: Path) -> list[dict[str, Any]]:
     jobs = sorted((folder / "jobs").glob("*.json"))
     if not jobs:
         raise UsageError("RUNS", f"{folder} holds no ladder.json and no jobs/*.json")
-    return [json.loads(p.read_text()) for p in jobs]
+    records = []
+    for path in jobs:  # bare (the committed baselines) or checked job files
+        try:
+            record, _ = read_job_file(path)
+        except ValueError as exc:
+            raise UsageError("RUNS", str(exc)) from None
+        try:
+            records.append(check_run(record))
+        except ValueError as exc:
+            raise UsageError("RUNS", f"{path}: {exc}") from None
+    return records
 
 
 def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
@@ -202,7 +214,8 @@ def _main(argv: list[str]) -> int:
     text = _markdown(tab, notes)
     atomic_write_text(args.out / "leaderboard.md", text)
     write_json_atomic(args.out / "leaderboard.json", {
-        "scores_version": scores.SCORES_VERSION, "folders": [str(f) for f in folders],
+        "scores_version": scores.SCORES_VERSION, "run_schema_version": RUN_SCHEMA_VERSION,
+        "folders": [str(f) for f in folders],
         "table": tab, "targets": targets.tolist(), "notes": notes,
         "ecdf": {f"{t} | {m}": {"trials": grid.tolist(), "fraction": y.tolist()}
                  for (t, m), y in curves.items()},

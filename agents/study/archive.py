@@ -1,0 +1,123 @@
+"""The committed baseline runs as a data set: the schema of one run and its loader.
+
+Every ``ilc-gym ladder`` folder holds one JSON file per run, ``jobs/<key>.json``, and
+``command.json`` (the task: env kwargs and RL overrides). A run is a flat record whose
+fields and types are :data:`RUN_FIELDS` (and, where present, :data:`OPTIONAL_FIELDS`),
+version :data:`RUN_SCHEMA_VERSION`; ``docs/archive.md`` says what each field means. A
+job file holds the record either bare (the committed baselines, written before job
+files were checked) or inside a checked ``ilc-gym-job/1`` file
+(:func:`agents.study.jobstore.read_job_file`); :func:`load_runs` reads both.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from agents.study.jobstore import read_job_file
+
+__all__ = [
+    "COMPARES",
+    "LADDERS",
+    "OPTIONAL_FIELDS",
+    "RESULTS",
+    "RUN_FIELDS",
+    "RUN_SCHEMA_VERSION",
+    "check_run",
+    "load_runs",
+]
+
+#: the version of the run record :data:`RUN_FIELDS` describes
+RUN_SCHEMA_VERSION = 1
+#: the committed results (in a source checkout; absent from an installed wheel)
+RESULTS = Path(__file__).resolve().parents[2] / "experiments" / "results"
+#: the ladder folders of the archive, under :data:`RESULTS`
+LADDERS = ("ladder_digital", "ladder_v0", "rl_tuned_digital", "rl_tuned_family")
+#: the compare folders (another record: a TuningResult and its evaluation per job)
+COMPARES = ("compare_digital", "compare_digital_quick")
+#: field -> JSON type of every run record
+RUN_FIELDS: dict[str, str] = {
+    "method": "str",
+    "budget": "int",
+    "seed": "int",
+    "trials_spent": "int",
+    "budget_of_result": "int",
+    "episode_return": "float",
+    "final_e_max": "float",
+    "peak_e_max": "float",
+    "monotone_tol": "bool",
+    "gains": "list[float] (4)",
+    "curve": "list[[int, float]]",
+}
+#: field -> JSON type of the fields some records have
+OPTIONAL_FIELDS: dict[str, str] = {"wall_time": "float", "hyperparams_sha256": "str"}
+
+
+def _is(value: Any, kind: str) -> bool:
+    if kind == "str":
+        return isinstance(value, str)
+    if kind == "int":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == "float":
+        return isinstance(value, float)
+    if kind == "bool":
+        return isinstance(value, bool)
+    if kind == "list[float] (4)":
+        return isinstance(value, list) and len(value) == 4 and all(_is(v, "float") for v in value)
+    if kind == "list[[int, float]]":
+        return isinstance(value, list) and all(
+            isinstance(p, list) and len(p) == 2 and _is(p[0], "int") and _is(p[1], "float")
+            for p in value
+        )
+    raise ValueError(f"unknown type {kind!r}")
+
+
+def check_run(record: Any) -> dict[str, Any]:
+    """``record`` if it is a run of schema :data:`RUN_SCHEMA_VERSION`, else ValueError
+    naming the first field that is missing, unknown or of another type; also refused:
+    a best-so-far ``curve`` whose trials decrease, whose score does not rise at every
+    point, or that goes past ``trials_spent``."""
+    if not isinstance(record, dict):
+        raise ValueError(f"a run is a JSON object, got {type(record).__name__}")
+    for name, kind in {**RUN_FIELDS, **OPTIONAL_FIELDS}.items():
+        if name not in record:
+            if name in RUN_FIELDS:
+                raise ValueError(f"run has no field {name!r}")
+        elif not _is(record[name], kind):
+            raise ValueError(f"run field {name!r} is not {kind}: {record[name]!r}")
+    unknown = set(record) - set(RUN_FIELDS) - set(OPTIONAL_FIELDS)
+    if unknown:
+        raise ValueError(f"run has fields outside schema {RUN_SCHEMA_VERSION}: {sorted(unknown)}")
+    curve = record["curve"]
+    for (t0, s0), (t1, s1) in itertools.pairwise(curve):
+        if t1 < t0 or not s1 > s0:
+            raise ValueError(f"curve is not a best-so-far curve at trials {t1}: {curve}")
+    if curve and curve[-1][0] > record["trials_spent"]:
+        raise ValueError(f"curve goes past trials_spent {record['trials_spent']}: {curve}")
+    if not all(math.isfinite(g) for g in record["gains"]):
+        raise ValueError(f"gains are not finite: {record['gains']}")
+    return record
+
+
+def load_runs(folder: str | Path) -> list[dict[str, Any]]:
+    """Every run of the ladder folder ``folder`` (``jobs/*.json``, in file-name order),
+    each checked against the run schema (:func:`agents.study.archive.check_run`).
+
+    ValueError, naming the file, for a folder that is not a ladder's, a damaged job file
+    or a run off the schema. The runs' task is ``folder/command.json``'s ``env_kwargs``.
+    """
+    folder = Path(folder)
+    cmd = folder / "command.json"
+    if not cmd.is_file() or json.loads(cmd.read_text()).get("command") != "ladder":
+        raise ValueError(f"{folder} is not an ilc-gym ladder folder (see its command.json)")
+    runs = []
+    for path in sorted((folder / "jobs").glob("*.json")):
+        record, _ = read_job_file(path)
+        try:
+            runs.append(check_run(record))
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+    return runs
