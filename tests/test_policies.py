@@ -223,3 +223,34 @@ def test_gain_policy_subclass_from_outside():
 
     assert evaluate(Half(), DIGITAL)["episode_return"] == evaluate(
         np.array(BEST) / 2, DIGITAL)["episode_return"]  # fmt: skip
+
+
+def _python_block(page: str, marker: str) -> str:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / page).read_text()
+    blocks = [b for b in text.split("```python\n")[1:] if marker in b.split("```")[0]]
+    assert len(blocks) == 1, f"docs/{page}: {len(blocks)} python blocks hold {marker!r}"
+    return blocks[0].split("```")[0]
+
+
+def test_the_docs_sequential_tuner_example_runs_in_the_protocol():
+    """docs/own_tuner.md's ThresholdFit, as written: its 16 training episodes are charged,
+    and its answer is one of its four rules."""
+    ns: dict = {}
+    exec(_python_block("own_tuner.md", "class ThresholdFit"), ns)
+    res = run_tuner(ns["ThresholdFit"](), 640, 0, DIGITAL)
+    assert res.trials_spent == 640 and res.policy["kind"] == "switch_rule"
+    counts = res.policy["threshold"] / referee_floor()
+    assert min(abs(counts - k) for k in (1, 2, 4, 8)) < 1e-9
+
+
+def referee_floor() -> float:
+    env = gym.make("TT3000DigitalILC-v0")
+    return float(env.unwrapped.core.reward_cfg.e_floor)
+
+
+def test_the_docs_gain_policy_example_runs(capsys):
+    exec(_python_block("tuners.md", "SwitchRule(high=best"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert np.isfinite(float(out[0])) and "phase_schedule" in out[1]

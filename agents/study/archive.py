@@ -53,7 +53,9 @@ RUN_FIELDS: dict[str, str] = {
     "curve": "list[[int, float]]",
 }
 #: field -> JSON type of the fields some records have
-OPTIONAL_FIELDS: dict[str, str] = {"wall_time": "float", "hyperparams_sha256": "str"}
+OPTIONAL_FIELDS: dict[str, str] = {
+    "wall_time": "float", "hyperparams_sha256": "str", "policy": "dict",
+}  # fmt: skip
 
 
 def _is(value: Any, kind: str) -> bool:
@@ -65,6 +67,8 @@ def _is(value: Any, kind: str) -> bool:
         return isinstance(value, float)
     if kind == "bool":
         return isinstance(value, bool)
+    if kind == "dict":
+        return isinstance(value, dict)
     if kind == "list[float] (4)":
         return isinstance(value, list) and len(value) == 4 and all(_is(v, "float") for v in value)
     if kind == "list[[int, float]]":
