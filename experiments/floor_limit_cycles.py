@@ -16,7 +16,7 @@ best there, the study's best known gains (3700, 107, 4000, 43; the sensitivity
 table's), the centre of the gain box and the paper's gains (1, 8, 2, 8).
 
 Run: ``python experiments/floor_limit_cycles.py`` (writes
-``experiments/results/floor_limit_cycles.json`` and ``.md``; about 5 minutes on 2
+``experiments/results/floor_limit_cycles.json`` and ``.md``; about 2 minutes on 2
 cores). Deterministic: the same bytes on every run.
 """
 
@@ -103,6 +103,10 @@ def characterize(returns: np.ndarray, e_max: np.ndarray, e_floor: float) -> dict
         "mean_aperiodic_swing": mean(returns[aperiodic]),
         "variance_share_aperiodic_swing": float(dev2[aperiodic].sum() / dev2.sum()),
         "p_any_cycling_in_64_seeds": 1.0 - (1.0 - k / n) ** 64,
+        # what one cycling seed does to a 64-seed mean of otherwise clean seeds
+        "shift_of_a_64_seed_mean_per_cycling_seed": (
+            (float(returns[cyc].mean()) - float(clean.mean())) / 64 if k and len(clean) else None
+        ),
         "cycling_seeds": {str(i): period[i] for i in np.flatnonzero(cyc)},
         "aperiodic_swing_seeds": [int(i) for i in np.flatnonzero(aperiodic)],
         "returns": [round(float(r), 6) for r in returns],

@@ -139,7 +139,10 @@ CLAIMS = [
      r"\| centre \(action 0\) \| 99\.9, 99\.9, 99\.9, 99\.9 \| -13\.96 "),
     ("returns -12.9 from 5,000 trials on in every seed", "ladder-v0",
      r"\| heuristic \|[^|]*\|[^|]*\| -12\.9 \[-12\.9, -12\.9\] \| -12\.9 \[-12\.9, -12\.9\] \|"),
-    ("the best run of any method (-12.5)", "ladder-v0", r"Best known return -12\.5\d"),
+    ("The best tuner run (CMA-ES, 20,000 trials) returns -12.5", "ladder-v0",
+     r"Best known return -12\.5\d \(optuna-cmaes budget 20000 seed 3\)"),
+    ("(19.98, 20, 20, 19.08) returns -12.4", "v0_optimum.md",
+     r"^\| refined \| 19\.978\d \| 20\.0000 \| 20\.0000 \| 19\.07\d\d \| -12\.39\d\d "),
 ]  # fmt: skip
 
 

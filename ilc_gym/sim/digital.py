@@ -8,9 +8,10 @@ learning update and torque saturation (eq. 1). The kernel is
 :mod:`ilc_gym.sim.digital_kernel`; the module docstring there gives the equations.
 
 Why these mechanisms: the paper's closed loop is continuous-time with exact state and
-exact acceleration, so nothing bounds the gains (with L = A_hat, Lp = Kp and Lv = Kv
-learn in one trial and e_0 shrinks as the gains grow; on ``TT3000ILC-v0`` the corner
-of the action box wins and the best Kv follows the RK4 step, Kv h = 0.5). On a real
+exact acceleration, so nothing bounds the gains (e_0 shrinks as the gains grow, and
+with L = A_hat, Lp = Kp and Lv = Kv would learn in one trial with an exact model; on
+``TT3000ILC-v0`` the best gains sit at the edge of the gain box, Lv a little below Kv
+for the model's error, see ``experiments/results/v0_optimum.md``). On a real
 servo drive the gains are bounded by the sample rate and delay (phase lag), by the
 sensor (quantization noise amplified by Kv and, twice differenced, by the learning
 update), and by the actuator (saturation). Every setting below is engineering
