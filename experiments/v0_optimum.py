@@ -11,7 +11,7 @@ joint's e_1^max (the error after the first learning update, from the simulator
 itself, checked against the env's e_l^max).
 
 Run: ``python experiments/v0_optimum.py`` (writes ``experiments/results/v0_optimum.json``
-and ``.md``; about 30 s on 2 cores). Deterministic: the same bytes on every run.
+and ``.md``; about 40 s on 2 cores). Deterministic: the same bytes on every run.
 """
 
 from __future__ import annotations

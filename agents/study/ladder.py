@@ -17,8 +17,8 @@ its runs are resumable jobs. Both use :mod:`agents.study.jobstore`, so ``compare
 
 **Best known and target.** The best return known for the task is the maximum of (a)
 the referee's return of the reference gains of :data:`REFERENCE_GAINS` for the env id
-(for ``TT3000ILC-v0``: the corner of the gain box (20, 20, 20, 20), which the
-sampled-data issue found beats every tuner, and the paper's (1, 8, 2, 8); for
+(for ``TT3000ILC-v0``: the corner of the gain box (20, 20, 20, 20) and the
+paper's (1, 8, 2, 8); for
 ``TT3000DigitalILC-v0`` the issue's prototype optima and the committed 20,000-trial
 CMA-ES gains), and (b)
 every return the ladder's own runs reached. The target is that minus ``--margin``
