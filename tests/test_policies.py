@@ -254,3 +254,21 @@ def test_the_docs_gain_policy_example_runs(capsys):
     exec(_python_block("tuners.md", "SwitchRule(high=best"), {})
     out = capsys.readouterr().out.splitlines()
     assert np.isfinite(float(out[0])) and "phase_schedule" in out[1]
+
+
+def test_the_studys_best_constants_are_the_committed_ones():
+    """``ilc-gym sequential`` pairs every row with these gains: each must be the committed
+    result its source names (exact floats)."""
+    from pathlib import Path
+
+    from agents.study.sequential import BEST_CONSTANTS
+
+    res = Path(__file__).resolve().parents[1] / "experiments" / "results"
+    lad = json.loads((res / "ladder_digital" / "ladder.json").read_text())["records"]
+    assert (
+        list(BEST_CONSTANTS["digital"][0]) == max(lad, key=lambda r: r["episode_return"])["gains"]
+    )
+    v0 = json.loads((res / "v0_optimum.json").read_text())["points"]["refined"]["gains"]
+    assert list(BEST_CONSTANTS["v0"][0]) == v0
+    fam = json.loads((res / "headroom_digital" / "headroom.json").read_text())["robust"]
+    assert list(BEST_CONSTANTS["family"][0]) == fam

@@ -65,8 +65,8 @@ BEST_CONSTANTS: dict[str, tuple[tuple[float, ...], str]] = {
         "experiments/results/ladder_digital: best return, optuna-tpe budget 20000 seed 4",
     ),
     "v0": (
-        (19.97533200882256, 19.72518473449116, 19.780530798423243, 18.5130432694915),
-        "experiments/results/ladder_v0: best return, optuna-cmaes budget 20000 seed 3",
+        (19.9782592, 20.0, 20.0, 19.075),
+        "experiments/results/v0_optimum: the ladder's best, refined by a coordinate search",
     ),
     "family": (
         (5509.407713336438, 143.90109043195318, 2427.6708139308307, 34.94800130846756),
