@@ -169,6 +169,13 @@ PARTS: dict[str, Part] = {
         "robot family on TT3000DigitalILC-v0: 16 held-out draws, per-draw oracles vs robust "
         "gains, saturation rules, tuners from scratch, meta-trained RL (default and tuned)",
     ),
+    "sequential": Part(
+        "sequential",
+        (("sequential", "--rl", "ppo", "sac", "td3", "--out", "{out}"),),
+        "sequential.json",
+        "two-phase schedules, switch rules and residual RL against the best constants, "
+        "held out, on the digital task, TT3000ILC-v0 and the robot family",
+    ),
 }
 
 

@@ -262,6 +262,8 @@ def summarize(results: dict[str, Any], cfg: SequentialConfig) -> dict[str, Any]:
     for task, rows in results.items():
         n_sets = len(cfg.eval_sets(task))
         base = np.asarray(rows["best-constants"]["returns"])
+        seq = max(("cmaes-schedule", "cmaes-switch"), key=lambda m: np.mean(rows[m]["returns"]))
+        ref = np.asarray(rows[seq]["returns"])
         table = {}
         for name, r in rows.items():
             x = np.asarray(r["returns"])
@@ -276,9 +278,16 @@ def summarize(results: dict[str, Any], cfg: SequentialConfig) -> dict[str, Any]:
                 "diff": float(d.mean()), "diff_se": se,
                 "z": float(d.mean() / se) if se > 0 else None,
                 "n": len(x), "diverged": r.get("diverged", 0),
+                "vs_sequential": seq, **_paired(x - ref, "seq_"),
             }  # fmt: skip
         out[task] = table
     return out
+
+
+def _paired(d: np.ndarray, prefix: str) -> dict[str, Any]:
+    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+    return {f"{prefix}diff": float(d.mean()), f"{prefix}diff_se": se,
+            f"{prefix}z": float(d.mean() / se) if se > 0 else None}  # fmt: skip
 
 
 def _fmt_policy(p: dict[str, Any]) -> str:
@@ -299,18 +308,22 @@ def render(results: dict[str, Any], summary: dict[str, Any], cfg: SequentialConf
              "Held-out returns; `score` is the normalized score of the mean (0: the centre "
              "of the action box, 1: the best known policy, `agents/study/scores.json`); "
              "`paired diff` is the mean difference from the best constants on the same "
-             "episodes, with its standard error and z.", ""]  # fmt: skip
+             "episodes, with its standard error and z; `vs sequential` the same against "
+             "the better of the schedule and the switch rule.", ""]  # fmt: skip
     for task, table in summary.items():
         lines += [f"## {names[task]}", "",
-                  "| policy | mean | IQM [95 % CI] | score | paired diff ± SE | z | fit trials |",
-                  "|---|---|---|---|---|---|---|"]  # fmt: skip
+                  "| policy | mean | IQM [95 % CI] | score | paired diff ± SE | z "
+                  "| vs sequential ± SE | fit trials |",
+                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for name, s in table.items():
             r = results[task][name]
             z = "" if s["z"] is None else f"{s['z']:.1f}"
             lo, hi = s["iqm"][1:]
             diff = "" if name == "best-constants" else f"{s['diff']:+.3f} ± {s['diff_se']:.3f}"
+            vs = ("" if name == s["vs_sequential"]
+                  else f"{s['seq_diff']:+.3f} ± {s['seq_diff_se']:.3f}")  # fmt: skip
             lines.append(f"| {name} | {s['mean']:.3f} | {s['iqm'][0]:.3f} [{lo:.3f}, {hi:.3f}] "
-                         f"| {s['score']:.3f} | {diff} | {z} | "
+                         f"| {s['score']:.3f} | {diff} | {z} | {vs} | "
                          f"{r.get('trials_spent', '')} |")  # fmt: skip
         lines += ["", "Policies:", ""]
         for name, r in results[task].items():
