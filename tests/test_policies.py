@@ -144,9 +144,12 @@ def test_sequential_tuner_is_deterministic_and_within_budget():
     cfg = SequentialConfig(n_train=2, popsize=4, max_generations=3, start=tuple(BEST))
     runs = [run_tuner(SequentialTuner("schedule", cfg), 2000, 1, DIGITAL) for _ in range(2)]
     assert runs[0].policy == runs[1].policy and runs[0].policy["kind"] == "phase_schedule"
-    assert runs[0].trials_spent == 3 * 4 * 2 * 40  # three generations, then it stops
+    # three generations of 4 (the first also plays the start), then it stops
+    assert runs[0].trials_spent == (3 * 4 + 1) * 2 * 40
+    start = runs[0].log[0]["policy"]  # the start: both phases at the given gains
+    np.testing.assert_allclose(start["phases"], [BEST, BEST], rtol=1e-6)  # float32 coords
     # the answer is the candidate with the best training mean
-    means = [np.mean([e["score"] for e in runs[0].log[i : i + 2]]) for i in range(0, 24, 2)]
+    means = [np.mean([e["score"] for e in runs[0].log[i : i + 2]]) for i in range(0, 26, 2)]
     best = int(np.argmax(means))
     assert runs[0].log[2 * best]["policy"] == runs[0].policy
 

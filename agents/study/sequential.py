@@ -119,10 +119,11 @@ class SequentialConfig:
         return [({"env_id": DIGITAL}, list(range(EVAL_SEED, EVAL_SEED + self.eval_seeds)))]
 
     def budget(self, task: str, method: str) -> int:
-        """Trials of one fit: every generation plays popsize x n_train episodes."""
+        """Trials of one fit: every generation plays popsize x n_train episodes, the first
+        also the start's n_train."""
         horizon = EnvConfig.from_env_kwargs(self.fit_kwargs(task), check=False).horizon
         pop = self.popsize if method != "cmaes-constant" else max(4, self.popsize - 2)
-        return self.generations * pop * self.n_train(task) * horizon
+        return (self.generations * pop + 1) * self.n_train(task) * horizon  # + the start
 
 
 def _score_key(task: str) -> str:

@@ -22,7 +22,9 @@ whole generation fits in the budget (a budget below :data:`MIN_GENERATIONS` gene
 uses fewer training episodes per candidate, down to one, then fewer candidates; below
 two episodes it plays the start once). The answer is the candidate with the best
 training mean (ties: the earlier), so the referee judges the policy on episodes it was
-not fitted on.
+not fitted on. The first generation also plays the start (for the schedule and the
+switch rule: both phases at ``start``, i.e. constant gains), so the answer's training
+mean is never below the start's.
 
 Gains are searched in the env's action coordinates ([-1, 1] per gain, log-spaced gains,
 :class:`ilc_gym.common.gains.GainSpace`), from ``start`` (default the centre of the box;
@@ -101,10 +103,10 @@ class SequentialTuner:
         bounds = np.array([[-1.0, 1.0]] * (dim - (dim == 9)) + ([[0.0, 1.0]] if dim == 9 else []))
         popsize = cfg.popsize or 4 + int(3 * math.log(dim))
         n_train = cfg.n_train
-        if task.max_episodes < MIN_GENERATIONS * popsize * n_train:  # a small budget
-            n_train = max(1, task.max_episodes // (MIN_GENERATIONS * popsize))
-            popsize = max(2, min(popsize, task.max_episodes // n_train))
-        if task.max_episodes < popsize * n_train:  # not one generation: play the start
+        if task.max_episodes < (MIN_GENERATIONS * popsize + 1) * n_train:  # a small budget
+            n_train = max(1, task.max_episodes // (MIN_GENERATIONS * popsize + 1))
+            popsize = max(2, min(popsize, task.max_episodes // n_train - 1))
+        if task.max_episodes < (popsize + 1) * n_train:  # not one generation: play the start
             if task.max_episodes < 1:
                 return None  # nothing played: the referee reports the budget
             first = decode(self.kind, mean, space, task.horizon, task.e_floor)
@@ -113,17 +115,21 @@ class SequentialTuner:
         opt = CMA(mean=mean, sigma=cfg.sigma0, bounds=bounds, seed=task.seed,
                   population_size=popsize)  # fmt: skip
         seeds = task.training_seeds(n_train)
+        start_policy = decode(self.kind, mean, space, task.horizon, task.e_floor)
         best: tuple[float, GainPolicy] | None = None
         gen = 0
-        while task.max_episodes >= popsize * n_train:
+        while task.max_episodes >= (popsize + (gen == 0)) * n_train:
             if cfg.max_generations is not None and gen >= cfg.max_generations:
                 break
             xs = [opt.ask() for _ in range(popsize)]
             pols = [decode(self.kind, x, space, task.horizon, task.e_floor) for x in xs]
-            means = task.play(pols, seeds).mean(axis=1)
-            for p, m in zip(pols, means, strict=True):
+            # the first generation also plays the start (not told to CMA-ES), so the
+            # answer's training mean is never below the start's
+            means = task.play(([start_policy] if gen == 0 else []) + pols, seeds).mean(axis=1)
+            for p, m in zip(([start_policy] if gen == 0 else []) + pols, means, strict=True):
                 if best is None or m > best[0]:
                     best = (float(m), p)
-            opt.tell([(x, -float(m)) for x, m in zip(xs, means, strict=True)])
+            told = means[1:] if gen == 0 else means
+            opt.tell([(x, -float(m)) for x, m in zip(xs, told, strict=True)])
             gen += 1
         return None if best is None else best[1]
