@@ -13,7 +13,7 @@ by default) the study measures, on the fixed held-out draws 0 .. ``n_heldout - 1
    with the robust and nominal gains among its candidates, on ``oracle_seeds`` search
    episodes per candidate (seeds ``ORACLE_SEED + j``);
 3. the **saturation rules**: play the robust gains; if their trial 0 saturates
-   (``info["n_torque_violations"] > 0``: "saturation-rule", the prototype's one-liner;
+   (``info["n_torque_violations"] > 0``: "saturation-rule", the one-line rule;
    or at more than a share theta of its samples: "saturation-rule-fit"), switch to
    softer gains from trial 1 on. Soft gains (one of :data:`SOFT_FACTORS` x robust) and
    theta are fitted on ``n_rule_pool`` training robots (seeds ``RULE_SEED + j``) only;

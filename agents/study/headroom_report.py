@@ -23,7 +23,7 @@ from agents.study.stats import iqm, mean, performance_profile, stratified_bootst
 __all__ = ["share_ci", "summarize", "write_outputs"]
 
 REPS = 2000
-#: the prototype's split: draws whose peak inverse-dynamics torque is near U_max
+#: the split of the draws: those whose peak inverse-dynamics torque is near U_max
 PEAK_SPLIT = 0.76
 
 

@@ -19,10 +19,10 @@ its runs are resumable jobs. Both use :mod:`agents.study.jobstore`, so ``compare
 the referee's return of the reference gains of :data:`REFERENCE_GAINS` for the env id
 (for ``TT3000ILC-v0``: the corner of the gain box (20, 20, 20, 20) and the
 paper's (1, 8, 2, 8); for
-``TT3000DigitalILC-v0`` the issue's prototype optima and the committed 20,000-trial
+``TT3000DigitalILC-v0`` two earlier search optima and the committed 20,000-trial
 CMA-ES gains), and (b)
 every return the ladder's own runs reached. The target is that minus ``--margin``
-(default 1.0 return unit, about 3 % of v0's best return of about -32).
+(default 1.0 return unit, about 8 % of either task's best return, about -12).
 
 **Trials-to-target**, two readings, both reported:
 
@@ -96,7 +96,7 @@ DEFAULT_MARGIN = 1.0
 REFERENCE_GAINS: dict[str, dict[str, tuple[float, float, float, float]]] = {
     "TT3000ILC-v0": {"corner (20, 20, 20, 20)": (20.0, 20.0, 20.0, 20.0),
                      "paper (1, 8, 2, 8)": (1.0, 8.0, 2.0, 8.0)},
-    # the sampled-data issue's two prototype optima (its first search, and the ridge)
+    # two earlier search optima of the digital task (a first search, and the Kp ~ Lp ridge)
     "TT3000DigitalILC-v0": {"prototype (256, 70, 256, 64)": (256.0, 70.0, 256.0, 64.0),
                             "ridge (2900, 76, 2900, 45)": (2900.0, 76.0, 2900.0, 45.0),
                             # mean of the 20,000-trial CMA-ES gains, compare_digital/

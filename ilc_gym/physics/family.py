@@ -8,8 +8,8 @@ or ``"heldout"`` with ``heldout_index=i``, :mod:`ilc_gym.envs.core`) call
 :func:`train_draw` with their seeded RNG in ``reset`` for training, and
 :func:`heldout_draw` for held-out draw ``i``.
 
-What a draw varies (ranges in :class:`FamilyConfig`, defaults from the sampled-data
-prototype of the tuner-study issue; engineering judgement, not datasheet values):
+What a draw varies (ranges in :class:`FamilyConfig`; engineering judgement, not
+datasheet values):
 
 - **payload** m_p ~ U(0, 2) kg, a point mass at the tip of link 2. With link lengths
   l1, l2 it adds to the lumped parameters of eq. (8): alpha += m_p (l1^2 + l2^2),
@@ -26,11 +26,11 @@ prototype of the tuner-study issue; engineering judgement, not datasheet values)
 - **torque margin**: a draw is kept only if the plant's inverse-dynamics torque along
   its q_d (what a perfect feedforward needs) stays within U_max = (2.5, 1.0) N m, the
   sampled-data task's saturation (eq. 1), on both joints (:func:`peak_torque`); about
-  72 % of raw draws pass. As in the prototype, every robot can do its task, and the
-  hard draws are those near the limit;
+  72 % of raw draws pass. So every robot can do its task, and the hard draws are those
+  near the limit;
 - **digital task** only (ignored by ``TT3000ILC-v0``): feedback delay in controller
   samples (integer, uniform in {1, 2, 3}), encoder resolution 2^b counts/rev with b
-  uniform in {16, ..., 20} (2^18, the issue's default, in the middle), and measurement
+  uniform in {16, ..., 20} (2^18, the digital task's default, in the middle), and measurement
   noise, a Gaussian position noise of std U(0, 1) encoder counts.
 
 **Link lengths (an assumption).** The paper gives only lumped parameters. The TT3000's
