@@ -3,20 +3,22 @@ done-when test of issue 12 point 4: the held-out draws are fixed and never seen 
 training."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents.study import headroom
+from agents.study import headroom, scores
 from agents.study.headroom import HeadroomConfig, main
-from agents.study.headroom_report import share_ci
+from agents.study.headroom_report import score_task, share_ci
 from ilc_gym.envs.robot_family import RobotFamily
 from ilc_gym.physics import family
 
 TINY = ["--n-heldout", "2", "--n-train", "1", "--n-rule-pool", "2", "--eval-seeds", "1",
         "--popsize", "2", "--robust-generations", "0", "--oracle-generations", "1",
         "--tuner-budget", "40", "--tuners", "grid", "--ppo-timesteps", "0"]  # fmt: skip
+COMMITTED = Path(__file__).resolve().parents[1] / "experiments" / "results" / "headroom_digital"
 
 
 #: cmaes divides by zero in its weights with a population of 2 (mu = 1); harmless here
@@ -49,6 +51,9 @@ def test_tiny_study_writes_every_output_and_resumes(tmp_path, monkeypatch, capsy
         assert d["headroom"] == pytest.approx(d["oracle"] - d["robust"])
     md = (out / "headroom.md").read_text()
     assert "Headroom = oracle - robust" in md and "| grid |" in md
+    # 2 draws x 1 seed: not scored as the family's references are, so no score
+    assert "score (mean)" not in md and "Score (mean)" not in md
+    assert "score_mean" not in res["summary"]
     capsys.readouterr()
     assert main([*TINY, "--out", str(out)]) == 0  # resume: every piece done before
     err = capsys.readouterr().err
@@ -120,3 +125,41 @@ def test_meta_methods_can_be_added_on_a_rerun_and_keep_every_earlier_number(
     assert job["model_path"] == "meta/td3-tuned/model.zip" and job["train_steps"] <= 48
     assert (out / job["model_path"]).is_file()
     assert "meta-trained RL (ppo, td3-tuned)" in (out / "headroom.md").read_text()
+
+
+def test_the_score_applies_to_the_family_as_its_references_are_scored():
+    assert score_task(HeadroomConfig()) == scores.FAMILY
+    assert scores.references()[scores.FAMILY]["scored_as"].startswith(
+        "mean over held-out draws 0-15 and eval seeds 9000-9002")  # fmt: skip
+    assert score_task(HeadroomConfig(n_heldout=8)) is None
+    assert score_task(HeadroomConfig(eval_seeds=4)) is None
+    assert score_task(HeadroomConfig(env_id="TT3000ILC-v0")) is None
+
+
+def _methods_table(md: str) -> list[list[str]]:
+    part = md.split("## Methods on the held-out draws")[1].split("\n## ")[0]
+    rows = [line.strip("|").split(" | ") for line in part.splitlines() if line.startswith("|")]
+    return [[c.strip() for c in row] for row in rows]
+
+
+def test_the_committed_table_scores_each_methods_mean_return():
+    res = json.loads((COMMITTED / "headroom.json").read_text())
+    s = res["summary"]
+    assert score_task(HeadroomConfig(**{k: v for k, v in res["config"].items()
+                                        if k != "horizon"})) == scores.FAMILY  # fmt: skip
+    md = (COMMITTED / "headroom.md").read_text()
+    header, _, *rows = _methods_table(md)
+    col = header.index("score (mean)")
+    assert header[col - 1] == "return mean"
+    assert [r[0] for r in rows] == s["methods"]
+    for row in rows:
+        m = row[0]
+        mean_return = s["table"][m]["return_mean"][0]  # the mean over every draw and seed
+        want = scores.normalized_score(scores.FAMILY, mean_return)
+        assert float(row[col]) == pytest.approx(want, abs=5e-4), m
+        assert s["score_mean"][m] == pytest.approx(want, rel=1e-12), m
+    assert s["score_task"] == scores.FAMILY and s["scores_version"] == scores.SCORES_VERSION
+    assert float(rows[s["methods"].index("oracle")][col]) == 1.0  # the reference's best
+    note = (f"Score (mean): the normalized score of the return mean (version "
+            f"{scores.SCORES_VERSION}, agents/study/scores.json): 0 = the centre")  # fmt: skip
+    assert note in md

@@ -7,6 +7,10 @@ Two kinds of interval, both 95 % percentile bootstraps from :mod:`agents.study.s
   for the headroom, each method's gain over the robust gains and its share;
 - **stratified** (rliable's convention, draws = tasks, evaluation seeds = runs): the
   returns themselves, seeds resampled within each draw.
+
+Next to the return mean, the normalized score (:mod:`agents.study.scores`) of each
+method's mean return, when the study is scored as the robot family's references are
+(:func:`score_task`).
 """
 
 from __future__ import annotations
@@ -17,14 +21,27 @@ from typing import Any
 
 import numpy as np
 
+from agents.study import scores
 from agents.study.jobstore import JobStore, atomic_write_text, write_json_atomic
 from agents.study.stats import iqm, mean, performance_profile, stratified_bootstrap_ci
 
-__all__ = ["share_ci", "summarize", "write_outputs"]
+__all__ = ["score_task", "share_ci", "summarize", "write_outputs"]
 
 REPS = 2000
 #: the prototype's split: draws whose peak inverse-dynamics torque is near U_max
 PEAK_SPLIT = 0.76
+#: the robot family's references are scored on the digital task, held-out draws 0-15 and
+#: evaluation seeds 9000-9002 (``scored_as`` of :data:`agents.study.scores.FAMILY`)
+SCORED_ENV, SCORED_DRAWS, SCORED_EVAL_SEEDS = "TT3000DigitalILC-v0", 16, 3
+
+
+def score_task(cfg: Any) -> str | None:
+    """:data:`agents.study.scores.FAMILY` if the study's mean return is comparable with its
+    references (the digital task's family, every one of the 16 held-out draws, 3
+    evaluation seeds each), else None (no score)."""
+    same = (cfg.env_id, cfg.n_heldout, cfg.eval_seeds) == (
+        SCORED_ENV, SCORED_DRAWS, SCORED_EVAL_SEEDS)  # fmt: skip
+    return scores.FAMILY if same and scores.FAMILY in scores.references() else None
 
 
 def share_ci(gain: np.ndarray, head: np.ndarray, reps: int = REPS, seed: int = 0) -> tuple:
@@ -44,8 +61,9 @@ def _ci(values: np.ndarray, func: Any, seed: int) -> tuple[float, float, float]:
     return stratified_bootstrap_ci(np.asarray(values, float), func, reps=REPS, seed=seed)
 
 
-def summarize(evals: list[dict[str, Any]]) -> dict[str, Any]:
-    """Every aggregate of the study from the per-draw evaluations."""
+def summarize(evals: list[dict[str, Any]], task: str | None = None) -> dict[str, Any]:
+    """Every aggregate of the study from the per-draw evaluations; with ``task`` (see
+    :func:`score_task`), the normalized score of each method's mean return too."""
     methods = list(evals[0]["returns"])
     ret = {m: np.array([e["returns"][m] for e in evals]).T for m in methods}  # (E, draws)
     per_draw = {m: r.mean(axis=0) for m, r in ret.items()}
@@ -75,8 +93,13 @@ def summarize(evals: list[dict[str, Any]]) -> dict[str, Any]:
             if mask.sum() and m not in ("robust",):
                 row[f"share_{g}"] = share_ci(gain[mask], head[mask], seed=130 + k)
         table[m] = row
+    scored = {}
+    if task is not None:  # the mean over every draw and seed (the same seeds per draw)
+        scored = {"score_task": task, "scores_version": scores.SCORES_VERSION,
+                  "score_mean": {m: scores.normalized_score(task, float(ret[m].mean()))
+                                 for m in methods}}  # fmt: skip
     return {
-        "methods": methods, "headroom": headroom, "table": table,
+        "methods": methods, **scored, "headroom": headroom, "table": table,
         "per_draw": [
             {"heldout_index": e["heldout_index"], "peak_torque_ratio": e["peak_torque_ratio"],
              "trial0_saturates": e["trial0_saturates"],
@@ -94,6 +117,7 @@ def _f(t: tuple) -> str:
 
 def _markdown(s: dict[str, Any], cfg: Any, wall: tuple[float, float], oracles: list[dict]) -> str:
     methods = s["methods"]
+    scored = "score_mean" in s
     n_e = cfg.eval_seeds
     lines = [
         "# Headroom of tuning on the robot family (held-out draws)", "",
@@ -122,15 +146,22 @@ def _markdown(s: dict[str, Any], cfg: Any, wall: tuple[float, float], oracles: l
         "", "## Methods on the held-out draws", "",
         "Return: stratified bootstrap (seeds within draws). Gain = method - robust per draw "
         "and share = mean gain / mean headroom: bootstrap over draws (paired).", "",
-        "| method | return IQM | return mean | gain IQM | gain mean | "
-        + " | ".join(f"share ({k})" for k in share_cols) + " |",
-        "|---|---|---|---|---|" + "---|" * len(share_cols),
+        "| method | return IQM | return mean | " + ("score (mean) | " if scored else "")
+        + "gain IQM | gain mean | " + " | ".join(f"share ({k})" for k in share_cols) + " |",
+        "|---|---|---|---|---|" + "---|" * (len(share_cols) + int(scored)),
     ]  # fmt: skip
     for m in methods:
         r = s["table"][m]
         shares = " | ".join(_f(r[f"share_{k}"]) if f"share_{k}" in r else "-" for k in share_cols)
-        lines.append(f"| {m} | {_f(r['return_IQM'])} | {_f(r['return_mean'])} | "
+        score = f"{s['score_mean'][m]:.3f} | " if scored else ""
+        lines.append(f"| {m} | {_f(r['return_IQM'])} | {_f(r['return_mean'])} | {score}"
                      f"{_f(r['gain_IQM'])} | {_f(r['gain_mean'])} | {shares} |")  # fmt: skip
+    if scored:
+        oracle = abs(s["score_mean"].get("oracle", np.nan) - 1.0) < 1e-9  # the best known?
+        lines += ["", f"Score (mean): the normalized score of the return mean (version "
+                  f"{s['scores_version']}, agents/study/scores.json): 0 = the centre of the "
+                  "action box, 1 = the best known policy of the family"
+                  + (" (the per-draw oracles' mean return)." if oracle else ".")]  # fmt: skip
     others = [m for m in methods if m not in ("robust", "oracle")]
     lines += ["", "## Per draw (mean return over the evaluation seeds)", "",
               "| draw | peak torque / U_max | trial-0 saturated share | robust | oracle | "
@@ -193,7 +224,7 @@ def write_outputs(evals: list[dict[str, Any]], cfg: Any, out: Path, wall: float)
 
     store = JobStore(out / "jobs")
     oracles = [store.load(f"oracle__d{e['heldout_index']}") for e in evals]
-    s = summarize(evals)
+    s = summarize(evals, score_task(cfg))
     keep = ("heldout_index", "gains", "search_score", "n_candidates", "search_seeds")
     write_json_atomic(out / "oracle_gains.json", [{k: o[k] for k in keep} for o in oracles])
     pieces = [json.loads(p.read_text()) for p in sorted((out / "jobs").glob("*.json"))]
