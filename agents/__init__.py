@@ -23,14 +23,20 @@ from typing import Any
 __all__ = [
     "BudgetExceeded",
     "BudgetSpent",
+    "ConstantGains",
     "EnvConfig",
+    "GainPolicy",
     "GridConfig",
     "GridTuner",
     "HeuristicConfig",
     "HeuristicTuner",
     "OptunaTuner",
+    "PhaseSchedule",
     "PolicyPredictor",
     "RLTuner",
+    "SequentialConfig",
+    "SequentialTuner",
+    "SwitchRule",
     "Task",
     "TaskTuner",
     "Tuner",
@@ -40,6 +46,7 @@ __all__ = [
     "load_tuner",
     "make_tuner",
     "normalized_score",
+    "policy_from_dict",
     "references",
     "run_tuner",
 ]
@@ -67,6 +74,13 @@ _HOMES = {
     "load_runs": "agents.study.archive",
     "normalized_score": "agents.study.scores",
     "references": "agents.study.scores",
+    "GainPolicy": "agents.tuners.policies",
+    "ConstantGains": "agents.tuners.policies",
+    "PhaseSchedule": "agents.tuners.policies",
+    "SwitchRule": "agents.tuners.policies",
+    "policy_from_dict": "agents.tuners.policies",
+    "SequentialConfig": "agents.tuners.sequential",
+    "SequentialTuner": "agents.tuners.sequential",
 }
 
 
