@@ -51,7 +51,7 @@ __all__ = [
 class GainPolicy:
     """Gains of every trial from the trial index and the env's observation.
 
-    Subclasses implement :meth:`gains`, :meth:`to_dict` and :meth:`from_dict`;
+    Subclasses implement :meth:`gains`, :meth:`to_dict` and ``from_dict``;
     :meth:`reset` is called before every batch of episodes.
     """
 
