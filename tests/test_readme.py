@@ -128,17 +128,18 @@ def test_every_relative_link_resolves(link):
 # STUDY.md (the study's generated index) or a results file.
 CLAIMS = [
     ("CMA-ES returns -11.0 [-11.4, -10.9]", "ladder-digital",
-     r"\| optuna-cmaes \|.*\| -11\.0 \[-11\.4, -10\.9\] \| 5400 \(5/5 seeds\)"),
+     r"\| optuna-cmaes \|.*\| -11\.0 \[-11\.4, -10\.9\] \|[^|]*\| 5400 \(5/5 seeds\)"),
     ("TPE -11.5 [-13.2, -10.8]", "ladder-digital",
      r"\| optuna-tpe \|.*\| -11\.5 \[-13\.2, -10\.8\] \|"),
     ("PPO's barely trained policy plays it (-13.4)", "ladder-digital",
-     r"\| ppo \| -13\.4 \[[^]]*\] \| -13\.4 \["),
+     r"\| ppo \| -13\.4 \[[^]]*\] \|[^|]*\| -13\.4 \["),
     ("(-107.0 at 20,000 trials)", "ladder-digital",
-     r"\| ppo \|.*\| -107\.0 \[[^]]*\] \| > 20000"),
+     r"\| ppo \|.*\| -107\.0 \[[^]]*\] \|[^|]*\| > 20000"),
     ("every gain about 100:\n  -14.0", "digital/sensitivity.md",
      r"\| centre \(action 0\) \| 99\.9, 99\.9, 99\.9, 99\.9 \| -13\.96 "),
     ("returns -12.9 from 5,000 trials on in every seed", "ladder-v0",
-     r"\| heuristic \|[^|]*\|[^|]*\| -12\.9 \[-12\.9, -12\.9\] \| -12\.9 \[-12\.9, -12\.9\] \|"),
+     r"\| heuristic \|(?:[^|]*\|){4} -12\.9 \[-12\.9, -12\.9\] \|[^|]*"
+     r"\| -12\.9 \[-12\.9, -12\.9\] \|"),
     ("The best tuner run (CMA-ES, 20,000 trials) returns -12.5", "ladder-v0",
      r"Best known return -12\.5\d \(optuna-cmaes budget 20000 seed 3\)"),
     ("(19.98, 20, 20, 19.08) returns -12.4", "v0_optimum.md",

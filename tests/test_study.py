@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import re
 import time
+from pathlib import Path
 
 import pytest
 
 pytest.importorskip("optuna")
 
+from agents.study import ladder, scores
 from agents.study import parts as study
 
 #: these tests run on the fast continuous task (the CLI default is the digital one)
@@ -70,3 +73,68 @@ def test_a_part_whose_commands_grew_is_outdated_and_run_all_extends_it(tmp_path,
     assert study.main(["run", "all", "--root", str(tmp_path)]) == 0  # not skipped: resumed
     assert len(list((tmp_path / "tiny_ladder" / "jobs").glob("*.json"))) == 8
     assert study.state("tiny", tmp_path) == "finished"
+
+
+RESULTS = Path(__file__).resolve().parents[1] / "experiments" / "results"
+#: the committed ladder parts: the task their score has references for (None: no score)
+LADDER_PARTS = {"ladder-digital": "TT3000DigitalILC-v0", "ladder-v0": "TT3000ILC-v0",
+                "rl-tuned": "TT3000DigitalILC-v0", "rl-tuned-family": None}  # fmt: skip
+
+
+def _section(page: str, name: str) -> str:
+    m = re.search(rf"^## `{re.escape(name)}`.*?(?=^## |\Z)", page, flags=re.S | re.M)
+    assert m, f"no part {name!r}"
+    return m.group(0)
+
+
+def _cells(row: str) -> list[str]:
+    return [c.strip() for c in row.split("|")[1:-1]]
+
+
+def _triple(cell: str) -> list[float]:
+    m = re.fullmatch(r"(-?[\d.]+) \[(-?[\d.]+), (-?[\d.]+)\]", cell)
+    assert m, cell
+    return [float(x) for x in m.groups()]
+
+
+@pytest.mark.parametrize(("name", "task"), LADDER_PARTS.items())
+def test_the_committed_index_scores_each_ladder_iqm_as_ladder_md_does(name, task):
+    """STUDY.md's ladder tables, as ``index`` writes them from the committed folders: a
+    score column after each budget's IQM, the normalized score of that IQM, the same cell
+    as in the folder's ladder.md (no score column where the task has no references)."""
+    page = (RESULTS / "STUDY.md").read_text()
+    section = _section(page, name)
+    assert section == _section(study.index(RESULTS), name)  # regenerated
+    folder = RESULTS / study.PARTS[name].folder
+    summary = json.loads((folder / "ladder.json").read_text())["summary"]
+    md = {}  # (method, budget) -> ladder.md's score cell
+    for row in (folder / "ladder.md").read_text().splitlines():
+        c = _cells(row)
+        if len(c) == 8 and c[1].isdigit():
+            md[(c[0], c[1])] = c[7]
+    rows = [_cells(r) for r in section.splitlines() if r.startswith("| ")]
+    head, body = rows[0], rows[1:]  # the |---| line does not start with "| "
+    budgets = [str(b) for b in summary["budgets"]]
+    if task is None:
+        assert "score" not in head and not md and "No score column" in section
+        assert head[1:-2] == [f"{b} trials" for b in budgets]
+        return
+    assert scores.task_key(json.loads((folder / "command.json").read_text())["env_kwargs"]) \
+        == task  # fmt: skip
+    assert ladder.score_note(task) in section and f"version {scores.SCORES_VERSION}" in section
+    assert head[1:-2] == [h for b in budgets for h in (f"{b} trials", "score")]
+    checked = 0
+    for r in body:
+        per = summary["per_budget"][r[0]]
+        for i, b in enumerate(budgets):
+            ret, score = r[1 + 2 * i], r[2 + 2 * i]
+            if b not in per:
+                assert ret == score == "-"
+                continue
+            iqm = per[b]["IQM"]
+            assert _triple(ret) == pytest.approx(iqm, abs=0.05 + 1e-9)
+            want = [scores.normalized_score(task, x) for x in iqm]
+            assert _triple(score) == pytest.approx(want, abs=0.005 + 1e-9)
+            assert score == md[(r[0], b)]  # the same cell as ladder.md's
+            checked += 1
+    assert checked == len(md) > 0

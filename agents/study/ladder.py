@@ -81,6 +81,9 @@ __all__ = [
     "main",
     "run_job",
     "run_ladder",
+    "score_cell",
+    "score_note",
+    "score_of_iqm",
     "summarize",
 ]
 
@@ -309,8 +312,7 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
     if task is not None:
         for per_m in per.values():
             for p in per_m.values():
-                # affine and increasing: the score's IQM and CI are those of the return
-                p["score_IQM"] = [scores.normalized_score(task, x) for x in p["IQM"]]
+                p["score_IQM"] = score_of_iqm(task, p["IQM"])
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
             "score_task": task, "scores_version": scores.SCORES_VERSION,
             "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
@@ -324,6 +326,25 @@ def total_wall_time(records: list[dict[str, Any]]) -> float:
 
 def _ci(t: list[float] | tuple[float, float, float]) -> str:
     return f"{t[0]:.2f} [{t[1]:.2f}, {t[2]:.2f}]"
+
+
+def score_of_iqm(task: str, iqm: list[float]) -> list[float]:
+    """The normalized score of an ``[IQM, low, high]`` return triple of ``task``: the score
+    is affine and increasing in the return, so its IQM and CI are those of the return."""
+    return [scores.normalized_score(task, x) for x in iqm]
+
+
+def score_cell(score_iqm: list[float]) -> str:
+    """The ``score [95 % CI]`` cell of :func:`score_of_iqm`'s triple, as the ladder tables
+    show it (``ladder.md`` and the ladder sections of the study's index)."""
+    return _ci(score_iqm)
+
+
+def score_note(task: str, version: int = scores.SCORES_VERSION) -> str:
+    """The line under a ladder table's score column saying what the score means."""
+    return (f"Score: the normalized score (version {version}, agents/study/scores.json) of "
+            "the IQM: 0 the centre of the action box, 1 the best known policy of "
+            f"{task}.")  # fmt: skip
 
 
 def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfig, out: Path):
@@ -348,9 +369,7 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
     ]
     scored = s.get("score_task") is not None
     if scored:
-        lines += ["", f"Score: the normalized score (version {s['scores_version']}, "
-                  "agents/study/scores.json) of the IQM: 0 the centre of the action box, 1 the "
-                  f"best known policy of {s['score_task']}."]  # fmt: skip
+        lines += ["", score_note(s["score_task"], s["scores_version"])]
     lines += [
         "",
         "| method | budget | seeds | IQM [95 % CI] | mean [95 % CI] | trials spent | at target |"
@@ -361,7 +380,7 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
         for b, p in per.items():
             sp = p["trials_spent"]
             spent = str(sp[0]) if min(sp) == max(sp) else f"{min(sp)}-{max(sp)}"
-            score = f" {_ci(p['score_IQM'])} |" if "score_IQM" in p else ""
+            score = f" {score_cell(p['score_IQM'])} |" if "score_IQM" in p else ""
             lines.append(f"| {m} | {b} | {p['n_seeds']} | {_ci(p['IQM'])} | {_ci(p['mean'])} "
                          f"| {spent} | {p['at_target']:.2f} |{score}")  # fmt: skip
     lines += ["", "Trials to target (anytime: in each method's largest-budget runs; "

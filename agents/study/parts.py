@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from agents.study import ladder, scores
 from agents.study.jobstore import atomic_write_text
 from ilc_gym.common.cli import Parser
 from ilc_gym.common.folder import command_locks, lock_folder
@@ -247,22 +248,44 @@ def _ci(t: list[float]) -> str:
     return f"{t[0]:.1f} [{t[1]:.1f}, {t[2]:.1f}]"
 
 
+def _ladder_task(folder: Path, summary: dict) -> str | None:
+    """The task whose normalized-score references hold for the ladder in ``folder``, or
+    None: its summary's ``score_task``, else that of its recorded env kwargs."""
+    if "score_task" in summary:
+        return summary["score_task"]
+    cmd = folder / "command.json"
+    if not cmd.is_file():
+        return None
+    return scores.task_key(json.loads(cmd.read_text()).get("env_kwargs"))
+
+
 def _ladder_section(name: str, folder: Path) -> list[str]:
     d = json.loads((folder / "ladder.json").read_text())
     s = d["summary"]
     budgets = [str(b) for b in s["budgets"]]
+    task = _ladder_task(folder, s)
     lines = [
         f"Best known return {s['best_known']:.2f} ({s['best_known_source']}); target "
         f"{s['target']:.2f} (best known - {s['margin']}). Final returns as the referee "
         "scores them; IQM over seeds with its 95 % stratified bootstrap interval; seeds per "
         "cell in `ladder.md`.",
         "",
-        "| method | " + " | ".join(f"{b} trials" for b in budgets)
+        # the score column of ladder.md, next to each budget's IQM
+        ladder.score_note(task) if task is not None
+        else "No score column: the normalized score's references (agents/study/scores.json) "
+        "do not hold for this ladder's task (its env kwargs change the nominal one).",
+        "",
+        "| method | " + " | ".join(f"{b} trials" + (" | score" if task else "") for b in budgets)
         + " | trials to target (anytime, median) | budget-aware |",
-        "|---|" + "---|" * (len(budgets) + 2),
+        "|---|" + "---|" * (len(budgets) * (2 if task else 1) + 2),
     ]  # fmt: skip
     for m, per in s["per_budget"].items():
-        cells = [_ci(per[b]["IQM"]) if b in per else "-" for b in budgets]
+        cells = []
+        for b in budgets:
+            cells.append(_ci(per[b]["IQM"]) if b in per else "-")
+            if task is not None:
+                cells.append(ladder.score_cell(ladder.score_of_iqm(task, per[b]["IQM"]))
+                             if b in per else "-")  # fmt: skip
         t = s["trials_to_target"][m]
         top = t.get("anytime_budget", s["budgets"][-1])
         med = (f"{t['anytime_median']:.0f} ({t['anytime_reached']}/{t['n_seeds']} seeds)"
