@@ -79,10 +79,9 @@ def main() -> None:
                                "ladder_digital"), ("TT3000ILC-v0", {}, "ladder_v0")):  # fmt: skip
         g = centre_gains(env)
         short = "digital" if task == "TT3000DigitalILC-v0" else "v0"
-        cands = [ladder_best(folder), *sequential_best(short, "nominal")]
-        if short == "v0":
-            cands += v0_refined()
-        best, source = max(cands, key=lambda c: c[0])
+        cands = [ladder_best(folder), *(v0_refined() if short == "v0" else []),
+                 *sequential_best(short, "nominal")]  # fmt: skip
+        best, source = max(cands, key=lambda c: c[0])  # a tie keeps the earlier source
         tasks[task] = {
             "centre": evaluate(g, env, eval_seed=0)["episode_return"],
             "centre_source": f"referee episode (eval seed 0) of the centre gains {g.tolist()}",

@@ -127,7 +127,8 @@ def test_the_documented_example_runs(monkeypatch):
         exec(compile(code, "docs/archive.md", "exec"), {})
     lines = out.getvalue().splitlines()
     assert lines[0].startswith("325 optuna-tpe 20000 4 [")
-    assert float(lines[1]) == 1.0
+    # the best constant run scores below 1: the best known policy is a switch rule
+    assert round(float(lines[1]), 2) == 0.83
 
 
 def _checked_copy(tmp_path: Path, n: int = 3) -> Path:

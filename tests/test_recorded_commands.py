@@ -88,6 +88,9 @@ def test_the_idealized_task_is_named_where_a_result_was_made_on_it():
         if not manifest.is_file():
             continue
         config = json.loads(manifest.read_text())
+        if config.get("command") == "sequential":  # several tasks: it names them
+            assert "--tasks" in command_txt.read_text(), command_txt
+            continue
         env = config.get("env_id") or config.get("env_kwargs", {}).get("env_id", "TT3000ILC-v0")
         if env == "TT3000ILC-v0":
             assert "--env TT3000ILC-v0" in command_txt.read_text(), command_txt
@@ -97,4 +100,5 @@ def test_the_idealized_task_is_named_where_a_result_was_made_on_it():
 def test_each_committed_study_part_is_finished_and_names_its_env(name):
     assert parts.state(name, RESULTS) == "finished"
     for command in parts.PARTS[name].commands:
-        assert "--env" in command and "--preset" not in command, command
+        # one task (--env), or the sequential study's several (--tasks)
+        assert ("--env" in command or "--tasks" in command) and "--preset" not in command, command

@@ -172,7 +172,21 @@ PARTS: dict[str, Part] = {
     ),
     "sequential": Part(
         "sequential",
-        (("sequential", "--rl", "ppo", "sac", "td3", "--out", "{out}"),),
+        (
+            (
+                "sequential",
+                "--tasks",
+                "digital",
+                "v0",
+                "family",
+                "--rl",
+                "ppo",
+                "sac",
+                "td3",
+                "--out",
+                "{out}",
+            ),
+        ),
         "sequential.json",
         "two-phase schedules, switch rules and residual RL against the best constants, "
         "held out, on the digital task, TT3000ILC-v0 and the robot family",

@@ -21,7 +21,7 @@ from typing import Any
 __all__ = ["SCORES_VERSION", "normalized_score", "references", "task_key"]
 
 #: the version of the reference returns this code was written for
-SCORES_VERSION = 1
+SCORES_VERSION = 2
 #: the robot family's task key (its references are the headroom study's)
 FAMILY = "TT3000DigitalILC-v0/robot_family"
 
