@@ -73,6 +73,8 @@ def v0_refined() -> list[tuple[float, str]]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=OUT, help=f"output file (default {OUT})")
+    md = RESULTS / "normalized_score_refs.md"
+    p.add_argument("--md", type=Path, default=md, help=f"the table for the docs (default {md})")
     args = p.parse_args()
     tasks = {}
     for task, env, folder in (("TT3000DigitalILC-v0", {"env_id": "TT3000DigitalILC-v0"},
@@ -118,7 +120,20 @@ def main() -> None:
         "tasks": tasks,
     }
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
+    if args.md is not None:
+        args.md.write_text(render_md(doc))
     print(json.dumps(doc, indent=1))
+
+
+def render_md(doc: dict) -> str:
+    """The references as the docs show them (``experiments/results/normalized_score_refs.md``)."""
+    lines = [f"Normalized score, version {doc['version']}: {doc['definition']}.", "",
+             "| task | 0: centre of the box | 1: best known | best known policy | scored as |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for task, t in doc["tasks"].items():
+        lines.append(f"| `{task}` | {t['centre']:.3f} | {t['best']:.3f} | {t['best_source']} "
+                     f"| {t['scored_as']} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ the CLI's tuners, its links resolve, and each headline number is in a committed 
 
 import contextlib
 import io
+import json
 import re
 import shlex
 from importlib.metadata import entry_points, metadata
@@ -142,6 +143,12 @@ CLAIMS = [
      r"\| -12\.9 \[-12\.9, -12\.9\] \|"),
     ("The best tuner run (CMA-ES, 20,000 trials) returns -12.5", "ladder-v0",
      r"Best known return -12\.5\d \(optuna-cmaes budget 20000 seed 3\)"),
+    ("gains +0.82 ± 0.07 over the\n  best constant gains", "sequential/sequential.md",
+     r"^\| cmaes-switch \| -10\.457 \|.*\| \+0\.822 ± 0\.074 \| 11\.1 \|"),
+    ("a two-phase schedule +0.46 ± 0.17", "sequential/sequential.md",
+     r"^\| cmaes-schedule \| .*\| \+0\.464 ± 0\.169 \|"),
+    ("constant gains +0.09 ± 0.14", "sequential/sequential.md",
+     r"^\| cmaes-constant \| .*\| \+0\.085 ± 0\.140 \|"),
     ("(19.98, 20, 20, 19.08) returns -12.4", "v0_optimum.md",
      r"^\| refined \| 19\.978\d \| 20\.0000 \| 20\.0000 \| 19\.07\d\d \| -12\.39\d\d "),
 ]  # fmt: skip
@@ -175,3 +182,13 @@ def test_the_figure_is_committed_and_made_from_the_ladders():
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     script = (ROOT / "experiments" / "plot_headline.py").read_text()
     assert "ladder_digital" in script and "ladder_v0" in script
+
+
+def test_the_residual_rl_rows_lose_what_the_readme_says():
+    """ "lose 1.7 to 25 units": every residual RL row of the committed sequential study,
+    paired against the best constants on the digital task, to the rounding quoted."""
+    assert "lose 1.7\n  to 25 units" in TEXT
+    doc = json.loads((RESULTS / "sequential" / "sequential.json").read_text())
+    diffs = [v["diff"] for k, v in doc["summary"]["digital"].items() if "-res " in k]
+    assert len(diffs) == 6 and all(d < 0 for d in diffs)
+    assert round(-max(diffs), 1) == 1.7 and round(-min(diffs)) == 25
