@@ -183,7 +183,8 @@ def test_the_docs_python_example_runs(example_on_path):
     import re
 
     text = (ROOT / "docs" / "own_tuner.md").read_text()
-    (code,) = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    (code,) = [b for b in blocks if "run_tuner(" in b]  # the run_tuner example
     code = code.replace("budget=400", "budget=80")  # the same call, on a smaller budget
     ns: dict = {}
     exec(compile(code, "docs/own_tuner.md", "exec"), ns)
