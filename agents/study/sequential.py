@@ -401,7 +401,12 @@ def _main(argv: list[str] | None) -> int:
     p.add_argument("--residual-decades", type=float, default=d.residual_decades,
                    help="reach of the residual action around the best constants, decades "
                    f"(default {d.residual_decades})")  # fmt: skip
-    p.add_argument("--out", type=Path, default=Path("runs/sequential"))
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/sequential"),
+        help="output folder (default runs/sequential)",
+    )
     p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
     a = p.parse_args(argv)
     for name in ("generations", "n_train_digital", "n_train_family", "eval_seeds", "rl_seeds"):

@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         print("\nsubcommands:")
         for name, (_, text) in COMMANDS.items():
-            print(f"  {name:<10} {text}")
+            print(f"  {name:<12} {text}")
         return 0
     if argv[0] not in COMMANDS:
         known = ", ".join(sorted(COMMANDS))
