@@ -48,8 +48,8 @@ import numpy as np
 
 from agents.study import scores, stats
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out, write_json_atomic
-from agents.tuners.budget import Episodes, make_vec, play
-from agents.tuners.evaluate import policy_episodes
+from agents.tuners.budget import Episodes
+from agents.tuners.evaluate import policy_episodes, rollout_episodes
 from agents.tuners.policies import ConstantGains, policy_from_dict
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
@@ -156,21 +156,6 @@ def _episodes_of(policy: dict[str, Any], kw: dict[str, Any], seeds: list[int]) -
     return policy_episodes(policy_from_dict(policy), EnvConfig.from_env_kwargs(kw), seeds)
 
 
-def _model_episodes(model: Any, kw: dict[str, Any], seeds: list[int]) -> Episodes:
-    cfg = EnvConfig.from_env_kwargs(kw)
-    bound = cfg.make().unwrapped.core.reward_cfg.divergence_bound
-    venv = make_vec(cfg, len(seeds))
-    try:
-
-        def act(_ell: int, obs: np.ndarray) -> np.ndarray:
-            a, _ = model.predict(obs, deterministic=True)
-            return np.asarray(a, dtype=np.float32).reshape(len(seeds), 4)
-
-        return play(venv, seeds, cfg.horizon, act, bound)
-    finally:
-        venv.close()
-
-
 def _record(eps: list[Episodes]) -> dict[str, Any]:
     return {"returns": [float(x) for ep in eps for x in ep.returns],
             "mean_e_max": np.mean(np.concatenate([ep.e_max for ep in eps]), axis=0).tolist(),
@@ -195,7 +180,7 @@ def rl_piece(cfg: SequentialConfig, task: str, algo: str, seed: int, out: Path) 
     fit_kw = {**cfg.fit_kwargs(task), **res_kw}
     res = tuner.tune(cfg.rl_timesteps + 40, seed, {k: v for k, v in fit_kw.items()
                                                    if k != "action_mode"})  # fmt: skip
-    eps = [_model_episodes(tuner.model, {**kw, **res_kw}, seeds)
+    eps = [rollout_episodes(tuner.model, EnvConfig.from_env_kwargs({**kw, **res_kw}), seeds)
            for kw, seeds in cfg.eval_sets(task)]  # fmt: skip
     path = out / "models" / f"{task}__{algo}-res__s{seed}.zip"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -271,13 +256,10 @@ def summarize(results: dict[str, Any], cfg: SequentialConfig) -> dict[str, Any]:
             # one column per held-out draw (the bootstrap's strata), one row per seed
             grid = x.reshape(n_sets, -1).T
             point, lo, hi = stats.stratified_bootstrap_ci(grid, stats.iqm, reps=2000, seed=0)
-            d = x - base
-            se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
             table[name] = {
                 "mean": float(x.mean()), "iqm": [point, lo, hi],
                 "score": scores.normalized_score(_score_key(task), float(x.mean())),
-                "diff": float(d.mean()), "diff_se": se,
-                "z": float(d.mean() / se) if se > 0 else None,
+                **_paired(x - base, ""),
                 "n": len(x), "diverged": r.get("diverged", 0),
                 "vs_sequential": seq, **_paired(x - ref, "seq_"),
             }  # fmt: skip

@@ -338,12 +338,18 @@ class BudgetedEnv:
                 "score": float(ep.returns[b]),
                 **summary(ep.e_max[b], ep.ended_at(b), self.floor_tol),
             }
-            self.log.append(entry)
+            self._keep(entry, ep.e_max[b])
             entries.append(entry)
-            if self.best is None or entry["score"] > self.best["score"]:
-                self.best = entry
-                self.best_e_max = ep.e_max[b].copy()
         return ep, entries
+
+    def _keep(self, entry: dict[str, Any], e_max: object, applied: object = None) -> None:
+        """Log an episode and keep it if it scores best so far (ties keep the earlier)."""
+        self.log.append(entry)
+        if self.best is None or entry["score"] > self.best["score"]:
+            self.best = entry
+            self.best_e_max = np.asarray(e_max, dtype=np.float64).copy()
+            if applied is not None:
+                self.best_applied = np.asarray(applied).copy()
 
     def evaluate_policies(
         self, policies: list[Any], seeds: list[list[int]] | None = None
@@ -394,12 +400,8 @@ class BudgetedEnv:
                     "score": float(ep.returns[b]),
                     **summary(ep.e_max[b], ep.ended_at(b), self.floor_tol),
                 }  # fmt: skip
-                self.log.append(entry)
+                self._keep(entry, ep.e_max[b], ep.gains[b])
                 entries.append(entry)
-                if self.best is None or entry["score"] > self.best["score"]:
-                    self.best = entry
-                    self.best_e_max = ep.e_max[b].copy()
-                    self.best_applied = ep.gains[b].copy()
                 b += 1
         return ep, entries
 
@@ -414,11 +416,7 @@ class BudgetedEnv:
             raise BudgetExceeded(f"replayed episode exceeds the remaining budget {self.remaining}")
         self.n_episodes += 1
         self.spent += self.horizon
-        entry = {**entry, "trials_spent": self.spent}
-        self.log.append(entry)
-        if self.best is None or entry["score"] > self.best["score"]:
-            self.best = entry
-            self.best_e_max = np.asarray(e_max, dtype=np.float64).copy()
+        self._keep({**entry, "trials_spent": self.spent}, e_max)
 
     def charge_lost(self) -> None:
         """Count an episode that was charged but left no result (a killed or failed run)."""
@@ -460,11 +458,9 @@ class BudgetedEnv:
         """The result of a tuner's own answer (gains (4,), or a gain policy or its dict):
         ``e_max`` and the applied gains of the best-scoring episode that played it, if
         one did (else empty, and the answer's gains as they are)."""
-        from agents.tuners.policies import ConstantGains, GainPolicy
+        from agents.tuners.policies import ConstantGains, GainPolicy, as_policy
 
         if isinstance(answer, (GainPolicy, dict)):
-            from agents.tuners.policies import as_policy
-
             pol = as_policy(answer)
             spec = pol.to_dict()
             if isinstance(pol, ConstantGains):

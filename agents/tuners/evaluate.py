@@ -57,18 +57,23 @@ def rollout_policy(
 
 
 def rollout_episodes(
-    policy: PolicyPredictor, cfg: EnvConfig, seed: int, options: dict[str, Any] | None = None
+    policy: PolicyPredictor,
+    cfg: EnvConfig,
+    seed: int | list[int],
+    options: dict[str, Any] | None = None,
 ) -> Episodes:
-    """:func:`rollout_policy` as :class:`~agents.tuners.budget.Episodes` (one episode)."""
+    """:func:`rollout_policy` as :class:`~agents.tuners.budget.Episodes`: one episode, or
+    one per seed of a list, in one batch (the predictor sees the (B, 10) observations)."""
+    seeds = [seed] if isinstance(seed, (int, np.integer)) else list(seed)
     _, _, bound = task_constants(cfg)
-    venv = make_vec(cfg, 1)
+    venv = make_vec(cfg, len(seeds))
     try:
 
         def act(_ell: int, obs: np.ndarray) -> np.ndarray:
             action, _ = policy.predict(obs, deterministic=True)
-            return np.asarray(action, dtype=np.float32).reshape(1, 4)
+            return np.asarray(action, dtype=np.float32).reshape(len(seeds), 4)
 
-        return play(venv, [seed], cfg.horizon, act, bound, options)
+        return play(venv, seeds, cfg.horizon, act, bound, options)
     finally:
         venv.close()
 

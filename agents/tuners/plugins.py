@@ -128,13 +128,18 @@ class Task:
         fit = min(len(g), self.max_episodes)
         returns = self._benv.evaluate(g[:fit])[0].returns if fit else np.zeros(0)
         if fit < len(g):  # the tuner overspends: stopped here, charged the whole budget
-            self.stopped = True
-            self._benv.spent = self.budget
-            raise BudgetSpent(
-                f"{len(g)} episode(s) of {self.horizon} trials asked for, {fit} fit in the "
-                f"budget of {self.budget}: stopped and charged the whole budget"
-            )
+            self._stop(len(g), fit)
         return returns
+
+    def _stop(self, asked: int, fit: int) -> None:
+        """Stop the tuner and charge it the whole budget (it asked for ``asked`` episodes
+        where ``fit`` fitted)."""
+        self.stopped = True
+        self._benv.spent = self.budget
+        raise BudgetSpent(
+            f"{asked} episode(s) of {self.horizon} trials asked for, {fit} fit in the "
+            f"budget of {self.budget}: stopped and charged the whole budget"
+        )
 
     def training_seeds(self, n: int) -> list[int]:
         """``n`` reset seeds to fit a policy on, the same for every candidate (common
@@ -155,14 +160,8 @@ class Task:
             raise BudgetSpent(f"the budget of {self.budget} trials is spent")
         pols = list(policies)
         n_each = 1 if seeds is None else len(seeds)
-        if len(pols) * n_each > self.max_episodes:
-            self.stopped = True
-            self._benv.spent = self.budget
-            raise BudgetSpent(
-                f"{len(pols) * n_each} episode(s) of {self.horizon} trials asked for, "
-                f"{self.max_episodes} fit in the budget of {self.budget}: stopped and charged "
-                "the whole budget"
-            )
+        if len(pols) * n_each > self.max_episodes:  # none of it runs
+            self._stop(len(pols) * n_each, self.max_episodes)
         per = None if seeds is None else [[int(x) for x in seeds] for _ in pols]
         ep, _ = self._benv.evaluate_policies(pols, per)
         return ep.returns if seeds is None else ep.returns.reshape(len(pols), n_each)

@@ -125,8 +125,9 @@ class SequentialTuner:
             pols = [decode(self.kind, x, space, task.horizon, task.e_floor) for x in xs]
             # the first generation also plays the start (not told to CMA-ES), so the
             # answer's training mean is never below the start's
-            means = task.play(([start_policy] if gen == 0 else []) + pols, seeds).mean(axis=1)
-            for p, m in zip(([start_policy] if gen == 0 else []) + pols, means, strict=True):
+            batch = [start_policy, *pols] if gen == 0 else pols
+            means = task.play(batch, seeds).mean(axis=1)
+            for p, m in zip(batch, means, strict=True):
                 if best is None or m > best[0]:
                     best = (float(m), p)
             told = means[1:] if gen == 0 else means
