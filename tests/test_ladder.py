@@ -95,11 +95,20 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
         store.path("../escape")
 
 
-def test_best_known_includes_the_reference_corner():
-    best, source = ladder.best_known([], dict(ENV))
-    assert "corner" in source
-    fake = [{"method": "m", "budget": 1, "seed": 0, "episode_return": best + 5.0}]
-    assert ladder.best_known(fake, dict(ENV)) == (best + 5.0, "m budget 1 seed 0")
+def test_best_known_is_the_score_reference_unless_a_run_judged_on_the_test_set_beats_it():
+    from agents.study import scores
+
+    ref = scores.references()["TT3000ILC-v0"]["best"]
+    best, source = ladder.best_known([], {})
+    assert best == ref and "normalized score" in source
+    fake = [{"method": "m", "budget": 1, "seed": 0, "episode_return": ref + 50.0,
+             "test": {"split": "test", "mean": ref + 5.0}}]  # fmt: skip
+    assert ladder.best_known(fake, {}) == (ref + 5.0, "m budget 1 seed 0")
+    # a lucky seed-0 episode without a verdict is no evidence: it is not a candidate
+    lucky = [{"method": "m", "budget": 1, "seed": 0, "episode_return": ref + 50.0}]
+    assert ladder.best_known(lucky, {}) == (ref, source)
+    with pytest.raises(ValueError, match="no record has a test-set verdict"):
+        ladder.best_known(lucky, dict(ENV))  # a task without references
 
 
 def test_ladder_cli_help(capsys):
@@ -129,7 +138,7 @@ def test_a_capped_method_skips_the_budgets_above_its_cap(tmp_path):
     summary = ladder.summarize(records, cfg, reps=50)
     assert set(summary["per_budget"]["optuna-tpe"]) == {"20"}
     # trials-to-target of a capped method is read in its own largest-budget runs
-    assert summary["trials_to_target"]["optuna-tpe"]["anytime_budget"] == 20
+    assert summary["trials_to_target"]["optuna-tpe"]["largest_budget"] == 20
     assert summary["trials_to_target"]["optuna-tpe"]["n_seeds"] == 3
     text = ladder.write_outputs(records, summary, cfg, tmp_path)
     assert "| optuna-tpe | 20 |" in text and "| optuna-tpe | 60 |" not in text

@@ -15,30 +15,29 @@ given its own resume; the ladder's outputs are per budget *and* across budgets, 
 its runs are resumable jobs. Both use :mod:`agents.study.jobstore`, so ``compare
 --budgets`` can later become a call of :func:`run_ladder`.
 
-**Best known and target.** The best return known for the task is the maximum of (a)
-the referee's return of the reference gains of :data:`REFERENCE_GAINS` for the env id
-(for ``TT3000ILC-v0``: the corner of the gain box (20, 20, 20, 20) and the
-paper's (1, 8, 2, 8); for
-``TT3000DigitalILC-v0`` two earlier search optima and the committed 20,000-trial
-CMA-ES gains), and (b)
-every return the ladder's own runs reached. The target is that minus ``--margin``
+**Judged on the test set.** Each run's final answer (its gains, or its gain policy) is
+judged by the referee on the task's test set (:func:`agents.tuners.evaluate.judge`:
+every test seed of :mod:`ilc_gym.envs.splits`, the same for every run), and the tables
+aggregate those test-set means; the record keeps the verdict (``"test"``: mean,
+standard error, IQM and the per-seed returns). The tuner's own best episode
+(``curve``) is kept for reference and judges nothing.
+
+**Best known and target.** The best known return is the normalized score's best known
+policy of the task (:mod:`agents.study.scores`, a test-set mean), or a run's verdict if
+it does better (or the task has no references). The target is that minus ``--margin``
 (default 1.0 return unit, about 8 % of either task's best return, about -12).
 
-**Trials-to-target**, two readings, both reported:
-
-- *anytime*: in a run at the largest budget, the trials spent when the best return
-  seen so far (the tuner's log: the scores of the runs it paid for; for RL, the
-  returns of its training episodes) first reaches the target; the median over seeds
-  is given with the fraction of seeds that reached it;
-- *budget-aware*: the smallest ladder budget at which at least half the seeds' final
-  results (as the referee scores them) reach the target.
+**Trials to target**, on test-set values (a fixed-budget reading, as COCO's runtime on
+the noiseless value of each point): per seed, the smallest ladder budget whose run's
+answer is at target (the median over seeds, given when more than half reach it), and
+the smallest budget at which at least half the seeds' runs are at target.
 
 Outputs in ``--out``: ``jobs/`` (one checked JSON per run), ``timing.json`` (wall
 times, informative), ``ladder.json`` (every record
 without wall times, the aggregates), ``ladder.md`` (tables: IQM and mean of the
 final return with 95 % stratified bootstrap intervals per method and budget, trials
-spent, trials-to-target), ``ladder.png`` (best-so-far return vs trials spent, log x,
-and the performance profile at the largest budget) and ``command.txt``.
+spent, trials-to-target), ``ladder.png`` (the test-set IQM of the answers against the
+budget, and the performance profile at the largest budget) and ``command.txt``.
 """
 
 from __future__ import annotations
@@ -65,20 +64,20 @@ from agents.study.options import (
     check_real_option,
     env_kwargs_from_args,
 )
-from agents.tuners.evaluate import evaluate
+from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import file_key, method_type, run_tuner
-from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
 
 __all__ = [
     "DEFAULT_BUDGETS",
     "DEFAULT_MARGIN",
-    "REFERENCE_GAINS",
+    "LADDER_RL_UNAVAILABLE",
     "LadderConfig",
     "best_known",
     "job_key",
     "main",
+    "record_answer",
     "run_job",
     "run_ladder",
     "score_cell",
@@ -95,17 +94,6 @@ DEFAULT_BUDGETS = (200, 1000, 5000, 20000)
 DEFAULT_MAX_BUDGET: dict[str, int] = {"optuna-gp": 5000}
 #: [return units] a run is "at target" within this of the best known return
 DEFAULT_MARGIN = 1.0
-#: env id -> {label: gains (Kp, Kv, Lp, Lv)}: reference points of the "best known" return
-REFERENCE_GAINS: dict[str, dict[str, tuple[float, float, float, float]]] = {
-    "TT3000ILC-v0": {"corner (20, 20, 20, 20)": (20.0, 20.0, 20.0, 20.0),
-                     "paper (1, 8, 2, 8)": (1.0, 8.0, 2.0, 8.0)},
-    # two earlier search optima of the digital task (a first search, and the Kp ~ Lp ridge)
-    "TT3000DigitalILC-v0": {"prototype (256, 70, 256, 64)": (256.0, 70.0, 256.0, 64.0),
-                            "ridge (2900, 76, 2900, 45)": (2900.0, 76.0, 2900.0, 45.0),
-                            # mean of the 20,000-trial CMA-ES gains, compare_digital/
-                            "CMA-ES 20k (3700, 107, 4000, 43)": (3700.0, 107.0, 4000.0, 43.0),
-                            "paper (1, 8, 2, 8)": (1.0, 8.0, 2.0, 8.0)},
-}  # fmt: skip
 
 
 @dataclass
@@ -143,6 +131,25 @@ class LadderConfig:
             n = self.seeds if b <= self.small_max else self.seeds_large
             out += [(m, b, s) for m in self.methods if b in self.budgets_of(m) for s in range(n)]
         return out
+
+
+#: the test verdict of a ladder RL row whose policy is gone: its record keeps only the
+#: last trial's gains of the schedule the policy played, so it cannot be judged again
+LADDER_RL_UNAVAILABLE: dict[str, Any] = {
+    "split": "test",
+    "unavailable": "an RL row keeps only its schedule's last gains; its policy is not kept",
+}
+
+
+def record_answer(rec: dict[str, Any]) -> Any:
+    """A ladder record's final answer: its gain policy's dict, else its gains (4,)."""
+    return rec["policy"] if "policy" in rec else rec["gains"]
+
+
+def test_mean(rec: dict[str, Any]) -> float | None:
+    """A record's test-set mean return, or None if it has no verdict."""
+    v = rec.get("test")
+    return None if not v or "mean" not in v else float(v["mean"])
 
 
 def job_key(method: str, budget: int, seed: int) -> str:
@@ -187,6 +194,8 @@ def run_job(
         # a -tuned method's hyperparameter file (checked on resume; others: no key)
         **({"hyperparams_sha256": res.extra["hyperparams_sha256"]}
            if "hyperparams_sha256" in res.extra else {}),
+        # the referee's verdict on the test set (last: a re-scored record has it there too)
+        "test": judge(res, {k: v for k, v in env_kwargs.items() if k != "action_mode"}),
     }  # fmt: skip
 
 
@@ -257,38 +266,45 @@ def run_ladder(
 
 
 def best_known(records: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> tuple[float, str]:
-    """(best known return, its source): reference gains of the env id (those inside the
-    env's gain box), or a ladder run."""
-    cfg = EnvConfig.from_env_kwargs(env_kwargs)
-    g_max = float(cfg.env_kwargs.get("g_max", 20.0))  # a tuner cannot leave the gain box
-    cands = [(evaluate(g, env_kwargs)["episode_return"], f"reference gains {label}")
-             for label, g in REFERENCE_GAINS.get(cfg.env_id, {}).items()
-             if max(g) <= g_max]  # fmt: skip
-    cands += [(r["episode_return"], f"{r['method']} budget {r['budget']} seed {r['seed']}")
-              for r in records]  # fmt: skip
+    """(best known test-set mean return, its source): the normalized score's best policy
+    of the task (:mod:`agents.study.scores`, a test-set mean), or a ladder run's verdict if
+    it does better or the task has no references."""
+    cands: list[tuple[float, str]] = []
+    task = scores.task_key(env_kwargs)
+    if task is not None:
+        ref = scores.references()[task]
+        cands.append((float(ref["best"]), f"normalized score's best known: {ref['best_source']}"))
+    cands += [(m, f"{r['method']} budget {r['budget']} seed {r['seed']}")
+              for r in records if (m := test_mean(r)) is not None]  # fmt: skip
+    if not cands:
+        raise ValueError("no record has a test-set verdict, and the task has no references")
     value, source = max(cands, key=lambda c: c[0])
     return float(value), source
 
 
-def _first_at(curve: list[list[float]], target: float) -> int | None:
-    return next((int(t) for t, s in curve if s >= target), None)
-
-
 def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2000) -> dict:
-    """Aggregates: per method and budget the return's IQM/mean with 95 % CIs, trials
-    spent and fraction at target; per method the two trials-to-target readings."""
+    """Aggregates of the runs' test-set verdicts: per method and budget the IQM and mean
+    over seeds of each run's test-set mean return, with 95 % CIs, trials spent and the
+    fraction at target; per method the trials to target (a fixed-budget reading: the
+    smallest ladder budget at which a seed's run is at target, and the smallest at which
+    half the seeds are). A record without a verdict (an RL row whose policy is gone) is
+    counted in ``unjudged`` and in no aggregate."""
     best, source = best_known(records, cfg.env_kwargs)
     target = best - cfg.margin
     budgets = sorted(cfg.budgets)
     per: dict[str, dict[str, Any]] = {}
     ttt: dict[str, dict[str, Any]] = {}
+    unjudged: dict[str, int] = {}
     for m in cfg.methods:
         per[m] = {}
+        mine = [r for r in records if r["method"] == m]
+        if n_un := sum(test_mean(r) is None for r in mine):
+            unjudged[m] = n_un
         for b in budgets:
-            rs = [r for r in records if r["method"] == m and r["budget"] == b]
+            rs = [r for r in mine if r["budget"] == b and test_mean(r) is not None]
             if not rs:
                 continue
-            ret = np.array([r["episode_return"] for r in rs])
+            ret = np.array([test_mean(r) for r in rs])
             agg = stats.aggregate_table({m: ret}, {"IQM": stats.iqm, "mean": stats.mean},
                                         reps=reps)[m]  # fmt: skip
             per[m][str(b)] = {
@@ -296,15 +312,19 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
                 "trials_spent": [int(r["trials_spent"]) for r in rs],
                 "at_target": float(np.mean(ret >= target)),
             }  # fmt: skip
-        own = cfg.budgets_of(m)
-        top = [r for r in records if r["method"] == m and r["budget"] == own[-1]]
-        firsts = [_first_at(r["curve"], target) for r in top]
+        # the seeds that ran at every budget up to the method's largest one
+        top = cfg.budgets_of(m)[-1]
+        seeds = sorted({int(r["seed"]) for r in mine
+                        if r["budget"] == top and test_mean(r) is not None})  # fmt: skip
+        firsts = [next((int(r["budget"]) for r in sorted(mine, key=lambda r: r["budget"])
+                        if r["seed"] == sd and (v := test_mean(r)) is not None and v >= target),
+                       None) for sd in seeds]  # fmt: skip
         reached = [f for f in firsts if f is not None]
         med = float(np.median(reached)) if len(reached) * 2 > len(firsts) else None
         aware = next((b for b in budgets if per[m].get(str(b), {}).get("at_target", 0) >= 0.5),
                      None)  # fmt: skip
-        ttt[m] = {"anytime_median": med, "anytime_reached": len(reached), "n_seeds": len(firsts),
-                  "anytime_per_seed": firsts, "anytime_budget": own[-1],
+        ttt[m] = {"median_budget": med, "reached": len(reached), "n_seeds": len(firsts),
+                  "per_seed": firsts, "largest_budget": top,
                   "budget_aware": aware}  # fmt: skip
     done = {job_key(r["method"], r["budget"], r["seed"]) for r in records}
     missing = [job_key(*j) for j in cfg.jobs() if job_key(*j) not in done]
@@ -315,7 +335,8 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
                 p["score_IQM"] = score_of_iqm(task, p["IQM"])
     return {"best_known": best, "best_known_source": source, "margin": cfg.margin,
             "score_task": task, "scores_version": scores.SCORES_VERSION,
-            "target": target, "budgets": budgets, "per_budget": per, "trials_to_target": ttt,
+            "judged_on": "test", "target": target, "budgets": budgets, "per_budget": per,
+            "trials_to_target": ttt, "unjudged": unjudged,
             "n_jobs": len(cfg.jobs()), "missing_jobs": missing}  # fmt: skip
 
 
@@ -363,10 +384,16 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
                   "finished** (the ladder is resumable: rerun its command to finish it). "
                   f"Missing: {', '.join(s['missing_jobs'])}.", ""]  # fmt: skip
     lines += [
-        f"Best known return {s['best_known']:.3f} ({s['best_known_source']}); target = best "
-        f"known - {s['margin']} = {s['target']:.3f}. Final returns scored by the referee; "
-        "IQM and mean over seeds with 95 % stratified bootstrap intervals.",
+        f"Best known test-set mean return {s['best_known']:.3f} ({s['best_known_source']}); "
+        f"target = best known - {s['margin']} = {s['target']:.3f}. Each run's final answer "
+        "is judged by the referee on the task's test set (its mean return over the test "
+        "episodes, every run on the same seeds); IQM and mean over seeds of those means "
+        "with 95 % stratified bootstrap intervals.",
     ]
+    if s.get("unjudged"):
+        lines += ["", "Not judged (their trained policy is not kept, so the referee cannot "
+                  "play it on the test set): " + ", ".join(
+                      f"{m} ({n} runs)" for m, n in s["unjudged"].items()) + "."]  # fmt: skip
     scored = s.get("score_task") is not None
     if scored:
         lines += ["", score_note(s["score_task"], s["scores_version"])]
@@ -383,17 +410,19 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
             score = f" {score_cell(p['score_IQM'])} |" if "score_IQM" in p else ""
             lines.append(f"| {m} | {b} | {p['n_seeds']} | {_ci(p['IQM'])} | {_ci(p['mean'])} "
                          f"| {spent} | {p['at_target']:.2f} |{score}")  # fmt: skip
-    lines += ["", "Trials to target (anytime: in each method's largest-budget runs; "
-              "budget-aware: the smallest budget where half the seeds' final results are at "
-              "target).", "",
-              "| method | largest budget | anytime, median | seeds reaching it | budget-aware |",
-              "|---|---|---|---|---|"]  # fmt: skip
+    lines += ["", "Trials to target, on test-set values: per seed, the smallest ladder budget "
+              "whose run's final answer is at target (median over the seeds that reach it, "
+              "given when more than half do); budget-aware: the smallest budget at which at "
+              "least half the seeds' runs are at target.", "",
+              "| method | largest budget | median budget to target | seeds reaching it "
+              "| budget-aware |", "|---|---|---|---|---|"]  # fmt: skip
     for m, t in s["trials_to_target"].items():
-        top = t["anytime_budget"]
-        med = f"{t['anytime_median']:.0f}" if t["anytime_median"] is not None else f"> {top}"
+        if not t["n_seeds"]:
+            continue
+        top = t["largest_budget"]
+        med = f"{t['median_budget']:.0f}" if t["median_budget"] is not None else f"> {top}"
         aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
-        lines.append(f"| {m} | {top} | {med} | {t['anytime_reached']}/{t['n_seeds']} "
-                     f"| {aware} |")  # fmt: skip
+        lines.append(f"| {m} | {top} | {med} | {t['reached']}/{t['n_seeds']} | {aware} |")
     text = "\n".join(lines) + "\n"
     (out / "ladder.md").write_text(text)
     _plot(records, s, cfg, out)
@@ -407,33 +436,20 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
     import matplotlib.pyplot as plt
 
     top = s["budgets"][-1]
-    grid = np.unique(np.geomspace(1, top, 200).astype(int))
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.6))
     colors = list(plt.cm.tab20.colors[::2]) + list(plt.cm.tab20.colors[1::2])  # 20 distinct
     ax.set_prop_cycle(color=colors)
     ax2.set_prop_cycle(color=colors)
     for m in cfg.methods:
-        curves = []
-        own = cfg.budgets_of(m)[-1]  # a capped method's curve ends at its own largest budget
-        for r in (r for r in records if r["method"] == m and r["budget"] == own):
-            y = np.full(grid.shape, np.nan)
-            for t, sc in r["curve"]:
-                y[grid >= t] = sc
-            y[grid > own] = np.nan
-            curves.append(y)
-        if not curves:
+        per = s["per_budget"].get(m, {})
+        if not per:
             continue
-        c = np.stack(curves)
-        ok = np.all(np.isfinite(c), axis=0)  # where every seed has a result
-        med = np.full(grid.shape, np.nan)
-        med[ok] = [stats.iqm(c[:, j]) for j in np.flatnonzero(ok)]
-        (line,) = ax.semilogx(grid, med, lw=1.3, label=m)
-        b = [int(k) for k in s["per_budget"][m]]
-        iqm = np.array([s["per_budget"][m][str(k)]["IQM"] for k in b])
-        ax.errorbar(b, iqm[:, 0], yerr=[iqm[:, 0] - iqm[:, 1], iqm[:, 2] - iqm[:, 0]],
-                    fmt="o", ms=3, color=line.get_color(), capsize=2)  # fmt: skip
-        ret = np.array([r["episode_return"] for r in records
-                        if r["method"] == m and r["budget"] == top])  # fmt: skip
+        b = [int(k) for k in per]
+        iqm = np.array([per[str(k)]["IQM"] for k in b])
+        (line,) = ax.semilogx(b, iqm[:, 0], "o-", ms=3, lw=1.3, label=m)
+        ax.fill_between(b, iqm[:, 1], iqm[:, 2], color=line.get_color(), alpha=0.12)
+        ret = np.array([v for r in records if r["method"] == m and r["budget"] == top
+                        and (v := test_mean(r)) is not None])  # fmt: skip
         if ret.size == 0:  # capped below the largest budget: not in the profile
             continue
         taus = np.linspace(s["target"] - 60, s["best_known"], 121)
@@ -441,16 +457,15 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
         ax2.plot(taus, prof, color=line.get_color(), lw=1.3, label=m)
         ax2.fill_between(taus, lo, hi, color=line.get_color(), alpha=0.15)
     ax.axhline(s["target"], color="k", ls="--", lw=0.8, label="target")
-    ax.set_xlabel("ILC trials spent (log)")
-    ax.set_ylabel("best return so far (IQM over seeds)")
-    ax.set_title("lines: best so far in the largest-budget runs; dots: final return "
-                 "(IQM, 95 % CI) per budget", fontsize=8)  # fmt: skip
+    ax.set_xlabel("trial budget of the run (log)")
+    ax.set_ylabel("test-set mean return of the answer\n(IQM over seeds, 95 % CI)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
     ax2.set_xlabel("return threshold tau")
-    ax2.set_ylabel(f"fraction of runs with return > tau (budget {top})")
+    ax2.set_ylabel(f"fraction of runs above tau\n(test-set means, budget {top})")
     ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
     fig.savefig(out / "ladder.png", dpi=110)
     plt.close(fig)
 

@@ -29,8 +29,15 @@ import numpy as np
 from agents.tuners.budget import Episodes, make_vec, play, play_policies, replay, summary
 from agents.tuners.policies import GainPolicy, as_policy
 from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
+from ilc_gym.envs import splits
 
-__all__ = ["PolicyPredictor", "evaluate", "policy_episodes", "rollout_episodes", "rollout_policy"]
+__all__ = [
+    "SPLITS", "PolicyPredictor", "deterministic", "evaluate", "judge", "policy_episodes",
+    "rollout_episodes", "rollout_policy", "split_seeds", "verdict",
+]  # fmt: skip
+
+#: the held-out splits the referee judges on (:mod:`ilc_gym.envs.splits`)
+SPLITS = ("test", "validation")
 
 
 @runtime_checkable
@@ -161,3 +168,87 @@ def evaluate(
     finally:
         venv.close()
     return _metrics(ep, g, tol)
+
+
+def deterministic(env_kwargs: dict[str, Any] | None) -> bool:
+    """True if every reset seed of the task ``env_kwargs`` gives the same episode (the
+    env's ``core.stochastic`` is False): then its splits hold one seed each."""
+    kw = {k: v for k, v in dict(env_kwargs or {}).items() if k != "action_mode"}
+    env = EnvConfig.from_env_kwargs(kw, check=False).make()
+    try:
+        return not env.unwrapped.core.stochastic
+    finally:
+        env.close()
+
+
+def split_seeds(
+    env_kwargs: dict[str, Any] | None, split: str = "test", n: int | None = None
+) -> list[int]:
+    """The reset seeds of ``split`` (``"test"`` or ``"validation"``) of the task
+    ``env_kwargs`` (:mod:`ilc_gym.envs.splits`; ``n`` overrides the set's size)."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    make = splits.test_seeds if split == "test" else splits.validation_seeds
+    return make(deterministic(env_kwargs), n)
+
+
+def verdict(returns: object, split: str, diverged: object = None) -> dict[str, Any]:
+    """The referee's record of returns over a split's episodes: ``split``, ``n``,
+    ``mean``, ``se`` (standard error of the mean, ``std(ddof=1) / sqrt(n)``; 0 for one
+    episode), ``iqm`` (mean of the middle 50 %, as ``scipy.stats.trim_mean(r, 0.25)``),
+    ``diverged`` (episodes that ended early) and the per-seed ``returns`` in seed order."""
+    r = np.asarray(returns, dtype=np.float64).ravel()
+    if r.size < 1 or not np.isfinite(r).all():
+        raise ValueError("returns must be a non-empty array of finite values")
+    srt = np.sort(r)
+    cut = int(0.25 * r.size)
+    se = float(r.std(ddof=1) / np.sqrt(r.size)) if r.size > 1 else 0.0
+    n_div = 0 if diverged is None else int(np.count_nonzero(diverged))
+    return {
+        "split": split, "n": int(r.size), "mean": float(r.mean()), "se": se,
+        "iqm": float(srt[cut : r.size - cut].mean()), "diverged": n_div,
+        "returns": r.tolist(),
+    }  # fmt: skip
+
+
+def judge(
+    answer: TuningResult | GainPolicy | dict | PolicyPredictor | np.ndarray | list,
+    env_kwargs: dict[str, Any] | None = None,
+    *,
+    split: str = "test",
+    n: int | None = None,
+) -> dict[str, Any]:
+    """The referee's verdict on a final answer: its returns on every episode of the
+    task's ``split`` (:mod:`ilc_gym.envs.splits`: 128 test seeds on a noisy task, the one
+    episode of a deterministic one), in one batched call, not charged to anyone.
+
+    ``answer`` is what :func:`evaluate` takes: a result (its ``policy`` if it has one,
+    else its gains or schedule), gains (4,), a schedule (horizon, 4), a gain policy or
+    its dict (closed loop), or an SB3 predictor (closed loop, deterministic). Every
+    answer meets the same seeds (common random numbers), so two verdicts on the same
+    task pair seed by seed. Returns :func:`verdict` of the episode returns.
+    """
+    kw = {k: v for k, v in dict(env_kwargs or {}).items() if k != "action_mode"}
+    seeds = split_seeds(kw, split, n)
+    obj = answer
+    if isinstance(obj, TuningResult):
+        obj = obj.gains if obj.policy is None else obj.policy
+    if isinstance(obj, (GainPolicy, dict)):
+        cfg = EnvConfig.from_env_kwargs({**kw, "action_mode": "absolute"})
+        ep = policy_episodes(obj, cfg, seeds)
+    elif not isinstance(obj, (np.ndarray, list, tuple)) and isinstance(obj, PolicyPredictor):
+        cfg = EnvConfig.from_env_kwargs(dict(env_kwargs or {}))
+        ep = rollout_episodes(obj, cfg, seeds, None)
+    else:
+        g = np.asarray(obj, dtype=np.float64)
+        if g.ndim == 2:
+            kw["budget"] = g.shape[0]
+        cfg = EnvConfig.from_env_kwargs({**kw, "action_mode": "absolute"})
+        space, _, bound = task_constants(cfg)
+        venv = make_vec(cfg, len(seeds))
+        try:
+            batch = np.broadcast_to(g, (len(seeds), *g.shape))
+            ep = replay(venv, space, batch, seeds, cfg.horizon, bound)
+        finally:
+            venv.close()
+    return verdict(ep.returns, split, ep.terminated)

@@ -305,6 +305,15 @@ class EnvCore:
             self.sim = self.robot.sim
             self.noise_std = self.robot.noise_std
 
+    @property
+    def stochastic(self) -> bool:
+        """True if an episode draws anything at random (measurement, initial-state or load
+        noise, an encoder offset, a model or robot draw, random initial gains): then its
+        return depends on the reset seed. False: every reset seed gives the same bits."""
+        return bool(self.per_trial or self.random_offset or self.mismatch
+                    or self.random_initial or (self.family is not None and self.robot is None)
+                    or self.noisy)  # fmt: skip
+
     def draw_robot(self, rng: np.random.Generator) -> RobotTask | None:
         """The robot of a new episode: a training draw from ``rng`` (``"train"``), the
         fixed held-out robot (``"heldout"``, draws nothing) or None (no family)."""
