@@ -2,7 +2,8 @@
 
 Every ``ilc-gym ladder`` folder holds one JSON file per run, ``jobs/<key>.json``, and
 ``command.json`` (the task: env kwargs and RL overrides). A run is a flat record whose
-fields and types are :data:`RUN_FIELDS` (and, where present, :data:`OPTIONAL_FIELDS`),
+fields and types are :data:`RUN_FIELDS` (and, where present, :data:`OPTIONAL_FIELDS`;
+an absent ``stopped`` or ``unrefereed_trials`` reads as :data:`OPTIONAL_DEFAULTS`),
 version :data:`RUN_SCHEMA_VERSION`; ``docs/archive.md`` says what each field means. A
 job file holds the record either bare (the committed baselines, written before job
 files were checked) or inside a checked ``ilc-gym-job/1`` file
@@ -22,6 +23,7 @@ from agents.study.jobstore import read_job_file
 __all__ = [
     "COMPARES",
     "LADDERS",
+    "OPTIONAL_DEFAULTS",
     "OPTIONAL_FIELDS",
     "RESULTS",
     "RUN_FIELDS",
@@ -31,7 +33,7 @@ __all__ = [
 ]
 
 #: the version of the run record :data:`RUN_FIELDS` describes
-RUN_SCHEMA_VERSION = 1
+RUN_SCHEMA_VERSION = 2
 #: the committed results (in a source checkout; absent from an installed wheel)
 RESULTS = Path(__file__).resolve().parents[2] / "experiments" / "results"
 #: the ladder folders of the archive, under :data:`RESULTS`
@@ -54,8 +56,12 @@ RUN_FIELDS: dict[str, str] = {
 }
 #: field -> JSON type of the fields some records have
 OPTIONAL_FIELDS: dict[str, str] = {
-    "wall_time": "float", "hyperparams_sha256": "str", "policy": "dict",
+    "wall_time": "float", "hyperparams_sha256": "str", "policy": "dict", "stopped": "bool",
+    "unrefereed_trials": "int",
 }  # fmt: skip
+#: the value an optional field has when a record leaves it out (records of version 1 have
+#: neither): a run not stopped by the referee, with no trial simulated outside its budget
+OPTIONAL_DEFAULTS: dict[str, Any] = {"stopped": False, "unrefereed_trials": 0}
 
 
 def _is(value: Any, kind: str) -> bool:

@@ -19,7 +19,10 @@ Writes to --out:
   against the trials spent (log axis), in each method's largest-budget runs.
 
 A method that appears in more than one folder of the same task is labelled with its
-folder name as well.
+folder name as well. A run that simulated trials outside its budget
+(``unrefereed_trials`` > 0: an env or a simulator of the tuner's own) is dropped, and
+the notes name it (method, budget, seed); a run the referee stopped for asking more
+than was left stays (it is charged its whole budget) and the notes mark it.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from agents.study import scores, stats
-from agents.study.archive import RUN_SCHEMA_VERSION, check_run
+from agents.study.archive import OPTIONAL_DEFAULTS, RUN_SCHEMA_VERSION, check_run
 from agents.study.jobstore import atomic_write_text, read_job_file, write_json_atomic
 from ilc_gym.common.cli import Parser, UsageError, guarded
 
@@ -66,9 +69,28 @@ def _records(folder: Path) -> list[dict[str, Any]]:
     return records
 
 
+def _refereed(folder: Path, recs: list[dict[str, Any]], notes: list[str]) -> list[dict[str, Any]]:
+    """``recs`` without the runs that simulated trials outside their budget, each dropped
+    run and each stopped one named in ``notes``."""
+    kept = []
+    for r in recs:
+        where = f"{r['method']} at budget {r['budget']}, seed {r['seed']}"
+        outside = r.get("unrefereed_trials", OPTIONAL_DEFAULTS["unrefereed_trials"])
+        if outside > 0:
+            notes.append(f"{folder}: {where} dropped: it simulated {outside} trials outside "
+                         "its budget (unrefereed_trials)")  # fmt: skip
+            continue
+        if r.get("stopped", OPTIONAL_DEFAULTS["stopped"]):
+            notes.append(f"{folder}: {where} was stopped for asking more than its budget "
+                         "and is charged the whole budget")  # fmt: skip
+        kept.append(r)
+    return kept
+
+
 def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
     """The runs of ``folders`` with their task, label and normalized scores; the notes
-    on folders skipped."""
+    on folders skipped, on runs dropped (``unrefereed_trials`` > 0) and on runs the
+    referee stopped."""
     runs, notes, seen = [], [], defaultdict(set)
     loaded = []
     for folder in folders:
@@ -83,7 +105,7 @@ def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
             notes.append(f"{folder}: its env kwargs {config.get('env_kwargs')} have no "
                          "normalized-score references; skipped")  # fmt: skip
             continue
-        recs = _records(folder)
+        recs = _refereed(folder, _records(folder), notes)
         loaded.append((folder, task, recs))
         for r in recs:
             seen[(task, r["method"])].add(folder)

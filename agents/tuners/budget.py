@@ -44,13 +44,32 @@ from ilc_gym.common.gains import GainSpace, validate_gains
 from ilc_gym.common.monotone import is_monotone
 
 __all__ = [
-    "BudgetExceeded", "BudgetedEnv", "Episodes", "episode_seed", "gain_actions", "make_vec",
-    "play", "play_policies", "replay", "summary", "training_seed",
+    "BudgetExceeded", "BudgetedEnv", "Episodes", "count_refereed", "episode_seed",
+    "gain_actions", "make_vec", "play", "play_policies", "refereed_trials", "replay", "summary",
+    "training_seed",
 ]  # fmt: skip
 
 #: the episode counter of training seed 0 (:func:`training_seed`): far above the counter
 #: of any run's fresh episodes (a million episodes is 40 million trials)
 TRAINING_K0 = 1_000_000
+
+
+#: trials simulated on a budgeted path in this process (:func:`refereed_trials`)
+_refereed = 0
+
+
+def refereed_trials() -> int:
+    """Trials this process simulated on a budgeted path: every :class:`BudgetedEnv`'s
+    episodes and the RL tuner's own training and evaluation episodes
+    (:func:`count_refereed`). :func:`agents.tuners.methods.run_tuner` compares it with
+    the simulators' ledger (:func:`ilc_gym.sim.ledger.trials_run`)."""
+    return _refereed
+
+
+def count_refereed(n: int) -> None:
+    """Count ``n`` trials a budgeted path simulated (see :func:`refereed_trials`)."""
+    global _refereed
+    _refereed += int(n)
 
 
 def episode_seed(seed: int, k: int) -> int:
@@ -251,6 +270,11 @@ class BudgetedEnv:
     "monotone_tol", "diverged_at"}`` (``score``: the env return; ``trials_spent``:
     cumulative) and keeps the best-scoring one (ties keep the earlier). Vector envs are
     built once per batch size and closed by :meth:`close` (or ``with``).
+
+    ``spent`` is what the run is charged (a stopped run is charged the whole budget);
+    :attr:`trials_run` counts the trials its episodes really simulated (an episode that
+    ended early simulates fewer than ``horizon``), the number the referee compares with
+    the process's trial ledger (:mod:`ilc_gym.sim.ledger`).
     """
 
     def __init__(self, env_kwargs: dict[str, Any] | None, budget: int, seed: int = 0) -> None:
@@ -262,6 +286,7 @@ class BudgetedEnv:
         self.budget = int(budget)
         self.seed = int(seed)
         self.spent = 0
+        self._trials_run = 0  # trials really simulated (``spent`` also holds charges)
         self.n_episodes = 0
         self.log: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
@@ -297,6 +322,18 @@ class BudgetedEnv:
     def remaining(self) -> int:
         return self.budget - self.spent
 
+    @property
+    def trials_run(self) -> int:
+        """Trials this env's episodes simulated (at most ``spent``)."""
+        return self._trials_run
+
+    def _ran(self, ep: Episodes) -> None:
+        """Count the trials :func:`play` simulated for ``ep``: every sub-env steps until
+        the last episode ends (the whole horizon unless all of them ended early)."""
+        steps = self.horizon if (ep.end < 0).any() else int(ep.end.max()) + 1
+        self._trials_run += len(ep.end) * steps
+        count_refereed(len(ep.end) * steps)
+
     def can_afford(self, n_episodes: int = 1) -> bool:
         return n_episodes * self.horizon <= self.remaining
 
@@ -326,6 +363,7 @@ class BudgetedEnv:
         self.spent += cost
         ep = replay(self._vec(g.shape[0]), self.gain_space, g, seeds, self.horizon,
                     self.divergence_bound)  # fmt: skip
+        self._ran(ep)
         entries = []
         spent0 = self.spent - cost
         for b, k in enumerate(ks):
@@ -389,6 +427,7 @@ class BudgetedEnv:
         self.spent += cost
         ep = play_policies(self._vec(n_eps), self.gain_space, pols, seeds, self.horizon,
                            self.divergence_bound)  # fmt: skip
+        self._ran(ep)
         entries = []
         b = 0
         for p, ss in zip(pols, seeds, strict=True):

@@ -139,7 +139,17 @@ def run_tuner(
     An outside tuner (a ``search(task)`` tuner: a spec, class or object) is run by the
     referee, :func:`agents.tuners.plugins.referee`, which enforces the budget itself; its
     result's method is the spec, or the object's ``name``. A built-in (or any object
-    with ``tune(budget, seed, env_kwargs)``) opens its own budgeted env."""
+    with ``tune(budget, seed, env_kwargs)``) opens its own budgeted env.
+
+    Every result's ``extra["unrefereed_trials"]`` is the number of trials the process's
+    simulators ran (:func:`ilc_gym.sim.ledger.trials_run`) from building the tuner to its
+    answer beyond those of its budgeted episodes (at most the budget): 0 for a tuner that
+    simulates only through its budget, the trials of any env or simulator of its own
+    otherwise."""
+    from agents.tuners.budget import refereed_trials
+    from ilc_gym.sim import ledger
+
+    start = ledger.trials_run()
     tuner = make_tuner(
         method, action_mode=action_mode, out_dir=out_dir, storage=storage,
         rl_overrides=rl_overrides, tensorboard=tensorboard,
@@ -147,10 +157,15 @@ def run_tuner(
     if callable(getattr(tuner, "search", None)):
         from agents.tuners.plugins import referee
 
+        built = ledger.trials_run() - start  # simulated while the tuner was built
         label = method if isinstance(method, str) else getattr(tuner, "name", type(tuner).__name__)
         res = referee(tuner, budget, seed, env_kwargs, label)
+        res.extra["unrefereed_trials"] += built
     else:
+        counted = refereed_trials()
         res = tuner.tune(budget, seed, env_kwargs)
+        counted = min(refereed_trials() - counted, int(budget))
+        res.extra["unrefereed_trials"] = ledger.trials_run() - start - counted
     if res.trials_spent > budget:
         raise RuntimeError(f"{method} spent {res.trials_spent} > budget {budget}")
     res.extra["env_kwargs"] = dict(env_kwargs)

@@ -23,20 +23,33 @@ result is what ``search`` returns (gains (4,) or a gain policy: the tuner's answ
 e.g. the candidate with the best mean over its training seeds), or if it returns
 None the best-scoring episode it played (ties: the earlier), as for the built-in
 black-box tuners; the referee's evaluation afterwards is not charged.
+
+The rules the referee enforces: the budget, through the task (its attributes are
+read-only and it holds no handle to the env); the held-out seeds (``play(seeds=...)``
+refuses any seed outside [0, 2**32), where the validation and test seeds of
+:mod:`ilc_gym.envs.splits` start); and trials simulated outside the task (an env or a
+simulator the tuner builds itself) are counted by the process's trial ledger
+(:mod:`ilc_gym.sim.ledger`) and reported as ``extra["unrefereed_trials"]``, which
+``ilc-gym leaderboard`` refuses. A tuner that starts another process, or patches the
+referee's code, is beyond these checks: run untrusted tuners in a container.
 """
 
 from __future__ import annotations
 
+import copy
 import importlib
 import inspect
 import time
 from importlib.metadata import entry_points
+from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from agents.tuners.budget import BudgetedEnv, training_seed
 from agents.tuners.protocol import BudgetExceeded, TuningResult
+from ilc_gym.envs.splits import HELD_OUT_START
+from ilc_gym.sim import ledger
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -67,44 +80,154 @@ class TaskTuner(Protocol):
     def search(self, task: Task) -> object | None: ...
 
 
+def _play_seed(seed: object) -> int:
+    """``seed`` as a reset seed a tuner may play: an integer in [0, 2**32). A validation
+    or test seed (:mod:`ilc_gym.envs.splits`, from ``2**32`` on) or anything else is
+    refused with a ``ValueError`` naming it."""
+    ok = not isinstance(seed, bool) and isinstance(seed, (int, np.integer))
+    if not ok or not 0 <= int(seed) < HELD_OUT_START:  # type: ignore[arg-type]
+        raise ValueError(
+            f"seed {seed!r} refused: a tuner plays reset seeds that are integers in "
+            f"[0, 2**32) (e.g. task.training_seeds(n)); validation and test seeds (from "
+            f"2**32 on) are held out from tuners"
+        )
+    return int(seed)  # type: ignore[arg-type]
+
+
+def _task_ops(benv: BudgetedEnv) -> MappingProxyType:
+    """What a :class:`Task` does, as closures over the referee's budgeted env: the task
+    holds these, not the env, and the referee reads ``stopped`` from them."""
+    budget, horizon = benv.budget, benv.horizon
+    stopped = False
+
+    def stop(asked: int, fit: int) -> None:
+        """Stop the tuner and charge it the whole budget (it asked for ``asked`` episodes
+        where ``fit`` fitted)."""
+        nonlocal stopped
+        stopped = True
+        benv.spent = budget
+        raise BudgetSpent(
+            f"{asked} episode(s) of {horizon} trials asked for, {fit} fit in the "
+            f"budget of {budget}: stopped and charged the whole budget"
+        )
+
+    def refuse_if_stopped() -> None:
+        if stopped:
+            raise BudgetSpent(f"the budget of {budget} trials is spent")
+
+    def max_episodes() -> int:
+        return benv.remaining // horizon
+
+    def evaluate_gains(gains: object) -> np.ndarray:
+        g = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+        refuse_if_stopped()
+        fit = min(len(g), max_episodes())
+        returns = benv.evaluate(g[:fit])[0].returns if fit else np.zeros(0)
+        if fit < len(g):  # the tuner overspends: stopped here, charged the whole budget
+            stop(len(g), fit)
+        return returns
+
+    def play(policies: list[object], seeds: list[int] | None) -> np.ndarray:
+        chosen = None if seeds is None else [_play_seed(x) for x in seeds]
+        refuse_if_stopped()
+        pols = list(policies)
+        n_each = 1 if chosen is None else len(chosen)
+        if len(pols) * n_each > max_episodes():  # none of it runs
+            stop(len(pols) * n_each, max_episodes())
+        per = None if chosen is None else [list(chosen) for _ in pols]
+        ep, _ = benv.evaluate_policies(pols, per)
+        return ep.returns if chosen is None else ep.returns.reshape(len(pols), n_each)
+
+    constants = {"budget": budget, "seed": benv.seed, "horizon": horizon,
+                 "gain_space": benv.gain_space, "env_id": benv.cfg.env_id,
+                 "e_floor": benv.e_floor}  # fmt: skip
+    return MappingProxyType({
+        "constant": constants.__getitem__, "spent": lambda: benv.spent,
+        "remaining": lambda: benv.remaining, "max_episodes": max_episodes,
+        "history": lambda: copy.deepcopy(benv.log), "stopped": lambda: stopped,
+        "evaluate_gains": evaluate_gains, "play": play, "close": benv.close,
+    })  # fmt: skip
+
+
 class Task:
     """What a refereed tuner sees of the task: the env, within a budget of trials.
 
-    Attributes a tuner may read: ``budget``, ``seed`` (seed its own RNG with it),
-    ``horizon`` (trials per episode, the cost of one episode), ``spent``,
+    Attributes a tuner may read (all read-only): ``budget``, ``seed`` (seed its own RNG
+    with it), ``horizon`` (trials per episode, the cost of one episode), ``spent``,
     ``remaining``, ``max_episodes`` (episodes that still fit), ``gain_space`` (the
-    env's map between actions in [-1, 1]^4 and gains (Kp, Kv, Lp, Lv)), ``env_id``
-    and ``history`` (one dict per episode played: gains, return ``score``,
-    cumulative ``trials_spent``, e_l^max summary).
+    env's map between actions in [-1, 1]^4 and gains (Kp, Kv, Lp, Lv)), ``env_id``,
+    ``e_floor``, ``stopped`` and ``history`` (a copy: one dict per episode played:
+    gains, return ``score``, cumulative ``trials_spent``, e_l^max summary).
+
+    The task holds no handle to the budgeted env it plays on, only the referee's
+    closures over it; setting or deleting an attribute raises ``AttributeError``.
     """
 
+    __slots__ = ("_ops",)
+
     def __init__(self, env_kwargs: dict[str, Any] | None, budget: int, seed: int = 0) -> None:
-        self._benv = BudgetedEnv(env_kwargs, budget, seed)
-        self.budget = self._benv.budget
-        self.seed = self._benv.seed
-        self.horizon = self._benv.horizon
-        self.gain_space = self._benv.gain_space
-        self.env_id = self._benv.cfg.env_id
-        #: [rad] the env's error floor (one encoder count on the digital task): the scale
-        #: of a switch rule's threshold
-        self.e_floor = self._benv.e_floor
-        self.stopped = False
+        object.__setattr__(self, "_ops", _task_ops(BudgetedEnv(env_kwargs, budget, seed)))
+
+    @classmethod
+    def _over(cls, ops: MappingProxyType) -> Task:
+        """The task of the referee's closures ``ops`` (:func:`_task_ops`)."""
+        task = object.__new__(cls)
+        object.__setattr__(task, "_ops", ops)
+        return task
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Task.{name} cannot be set: a tuner plays the task, it does not "
+                             "edit it")  # fmt: skip
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"Task.{name} cannot be deleted")
+
+    @property
+    def budget(self) -> int:
+        return self._ops["constant"]("budget")
+
+    @property
+    def seed(self) -> int:
+        return self._ops["constant"]("seed")
+
+    @property
+    def horizon(self) -> int:
+        return self._ops["constant"]("horizon")
+
+    @property
+    def gain_space(self) -> Any:
+        return self._ops["constant"]("gain_space")
+
+    @property
+    def env_id(self) -> str:
+        return self._ops["constant"]("env_id")
+
+    @property
+    def e_floor(self) -> float:
+        """[rad] the env's error floor (one encoder count on the digital task): the scale
+        of a switch rule's threshold."""
+        return self._ops["constant"]("e_floor")
+
+    @property
+    def stopped(self) -> bool:
+        """True once the tuner was stopped for asking more than was left."""
+        return self._ops["stopped"]()
 
     @property
     def spent(self) -> int:
-        return self._benv.spent
+        return self._ops["spent"]()
 
     @property
     def remaining(self) -> int:
-        return self._benv.remaining
+        return self._ops["remaining"]()
 
     @property
     def max_episodes(self) -> int:
-        return self.remaining // self.horizon
+        return self._ops["max_episodes"]()
 
     @property
     def history(self) -> list[dict[str, Any]]:
-        return [dict(e) for e in self._benv.log]
+        return self._ops["history"]()
 
     def evaluate(self, actions: object) -> np.ndarray:
         """Returns (B,) of B constant-action episodes, actions (B, 4) or (4,) in [-1, 1]
@@ -114,32 +237,16 @@ class Task:
         a = np.atleast_2d(a)
         if a.ndim != 2 or a.shape[1] != 4 or not np.isfinite(a).all():
             raise ValueError(f"actions must be finite, of shape (B, 4) or (4,), got {a.shape}")
-        g = np.stack([self.gain_space.to_gains(row) for row in a])
-        r = self.evaluate_gains(np.minimum(g, self.gain_space.g_max))
+        space = self.gain_space
+        g = np.stack([space.to_gains(row) for row in a])
+        r = self.evaluate_gains(np.minimum(g, space.g_max))
         return r[0:1] if one else r
 
     def evaluate_gains(self, gains: object) -> np.ndarray:
         """Returns (B,) of B constant-gain episodes, gains (B, 4) (Kp, Kv, Lp, Lv) in the
         env's box [0, g_max]. Costs B * horizon trials; see the module docstring for a
         batch that does not fit."""
-        g = np.atleast_2d(np.asarray(gains, dtype=np.float64))
-        if self.stopped:
-            raise BudgetSpent(f"the budget of {self.budget} trials is spent")
-        fit = min(len(g), self.max_episodes)
-        returns = self._benv.evaluate(g[:fit])[0].returns if fit else np.zeros(0)
-        if fit < len(g):  # the tuner overspends: stopped here, charged the whole budget
-            self._stop(len(g), fit)
-        return returns
-
-    def _stop(self, asked: int, fit: int) -> None:
-        """Stop the tuner and charge it the whole budget (it asked for ``asked`` episodes
-        where ``fit`` fitted)."""
-        self.stopped = True
-        self._benv.spent = self.budget
-        raise BudgetSpent(
-            f"{asked} episode(s) of {self.horizon} trials asked for, {fit} fit in the "
-            f"budget of {self.budget}: stopped and charged the whole budget"
-        )
+        return self._ops["evaluate_gains"](gains)
 
     def training_seeds(self, n: int) -> list[int]:
         """``n`` reset seeds to fit a policy on, the same for every candidate (common
@@ -155,19 +262,14 @@ class Task:
         (e.g. :meth:`training_seeds`): every policy plays one episode per seed, returns
         (P, len(seeds)). Costs the number of episodes times ``horizon``; a batch that
         does not fit stops the tuner as :meth:`evaluate_gains` does (none of it runs).
+        A seed that is not an integer in [0, 2**32) (the validation and test seeds of
+        :mod:`ilc_gym.envs.splits` start at ``2**32``) is refused with a ``ValueError``
+        before anything runs or is charged.
         """
-        if self.stopped:
-            raise BudgetSpent(f"the budget of {self.budget} trials is spent")
-        pols = list(policies)
-        n_each = 1 if seeds is None else len(seeds)
-        if len(pols) * n_each > self.max_episodes:  # none of it runs
-            self._stop(len(pols) * n_each, self.max_episodes)
-        per = None if seeds is None else [[int(x) for x in seeds] for _ in pols]
-        ep, _ = self._benv.evaluate_policies(pols, per)
-        return ep.returns if seeds is None else ep.returns.reshape(len(pols), n_each)
+        return self._ops["play"](policies, seeds)
 
     def close(self) -> None:
-        self._benv.close()
+        self._ops["close"]()
 
 
 def plugin_names() -> list[str]:
@@ -222,18 +324,29 @@ def referee(
 ) -> TuningResult:
     """Run ``tuner.search(task)`` on a fresh :class:`Task`; the best episode it played.
 
-    Raises :class:`~agents.tuners.protocol.BudgetExceeded` if it played none (a budget
-    below one episode, or a tuner that asked for nothing it could afford)."""
+    The result's ``extra`` holds ``stopped`` (the tuner asked for more than was left and
+    was charged the whole budget) and ``unrefereed_trials``: the trials the process's
+    simulators ran while ``search`` ran (:func:`ilc_gym.sim.ledger.trials_run`) beyond
+    those of the task's own episodes (at most the budget), 0 for a tuner that simulates
+    only through its task. A ``ValueError`` of the task (a held-out seed, a bad shape)
+    propagates. Raises :class:`~agents.tuners.protocol.BudgetExceeded` if it played none
+    (a budget below one episode, or a tuner that asked for nothing it could afford)."""
     t0 = time.perf_counter()
-    task = Task(env_kwargs, budget, seed)
+    benv = BudgetedEnv(env_kwargs, budget, seed)
+    ops = _task_ops(benv)
     answer = None
+    start = ledger.trials_run()
     try:
-        answer = tuner.search(task)  # type: ignore[attr-defined]
+        answer = tuner.search(Task._over(ops))  # type: ignore[attr-defined]
     except BudgetSpent:
         pass  # stopped by the referee: what it played stands, charged the whole budget
     finally:
-        task.close()
-    extra = {"tuner": getattr(tuner, "name", type(tuner).__name__), "stopped": task.stopped}
+        simulated = ledger.trials_run() - start
+        benv.close()
+    extra = {
+        "tuner": getattr(tuner, "name", type(tuner).__name__), "stopped": ops["stopped"](),
+        "unrefereed_trials": simulated - min(benv.trials_run, int(budget)),
+    }  # fmt: skip
     if answer is not None:  # the tuner's own answer: gains or a policy
-        return task._benv.answer_result(answer, method, time.perf_counter() - t0, extra=extra)
-    return task._benv.result(method, time.perf_counter() - t0, extra=extra)
+        return benv.answer_result(answer, method, time.perf_counter() - t0, extra=extra)
+    return benv.result(method, time.perf_counter() - t0, extra=extra)

@@ -13,6 +13,10 @@ stops collection before a vector step would overspend it (PPO's ``n_steps`` and 
 off-policy ``learning_starts`` are shrunk so that small budgets still learn).
 ``trials_spent`` = training steps + ``horizon``. Scoring the result afterwards with
 the referee (:func:`agents.tuners.evaluate.evaluate`) is not charged, as for every method.
+The trials the agent's envs simulate (every training step of every sub-env, and the
+evaluation episode up to its end) are counted as refereed
+(:func:`agents.tuners.budget.count_refereed`), so an RL run comes out of
+:func:`agents.tuners.methods.run_tuner` with ``unrefereed_trials`` 0.
 
 Logs: SB3's CSV logger (plus TensorBoard if installed and asked for) under
 ``out_dir/logs``; the model is saved as ``out_dir/model.zip`` and loads with
@@ -42,6 +46,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecMonitor
 
 from agents.sb3_vec import make_sb3_vec_env
+from agents.tuners.budget import count_refereed
 from agents.tuners.evaluate import rollout_policy
 from agents.tuners.hyperparams import tuned_hyperparams_sha256
 from agents.tuners.protocol import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
@@ -301,6 +306,7 @@ class RLTuner:
         finally:
             vec.close()
             model.logger.close()  # flush and close the CSV (and TensorBoard) files
+            count_refereed(model.num_timesteps)  # every sub-env's trial of every step
         spent = int(model.num_timesteps) + cfg.horizon  # training + the evaluation episode
         if spent > budget:  # the callback makes this unreachable; keep the guard loud
             raise BudgetExceeded(f"{self.name} spent {spent} > budget {budget}")
@@ -323,6 +329,7 @@ class RLTuner:
         e, schedule, div = rollout_policy(
             model, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
         )
+        count_refereed(cfg.horizon if div is None else div + 1)  # the episode, to its end
         log = [{**ep, "method": self.name} for ep in cb.episodes]
         return TuningResult(
             method=self.name,

@@ -49,7 +49,7 @@ import numpy as np
 from ilc_gym.common.gains import validate_gains, validate_schedule
 from ilc_gym.common.validate import check_bool, check_int, check_real, finite_array
 from ilc_gym.physics.trajectory import get_trajectory
-from ilc_gym.sim import digital_kernel, kernel
+from ilc_gym.sim import digital_kernel, kernel, ledger
 from ilc_gym.sim.learning_run import LearningRun
 from ilc_gym.sim.simulator import (
     BatchResult,
@@ -266,13 +266,15 @@ class DigitalSimulator(ILCSimulator):
         u_nx = np.empty((n, 2))
         stats = np.zeros(kernel.N_STATS)
         pe = self.pe if model_params is None else finite_array(model_params, (12,), "model_params")
-        status = digital_kernel.trial(
-            self.pt, pe, self.traj, self.ctl,
+        args = (
             self.x0 if x0 is None else finite_array(x0, (4,), "x0"),
             finite_array(encoder_offset, (2,), "encoder_offset"), self._check_u(u, "u"), g,
             self.divergence_bound, self.ext if ext is None else _check_ext(ext),
             _NO_NOISE if noise is None else finite_array(noise, (n, 4), "noise"),
-            y, q, tau, u_nx, stats,
+        )  # fmt: skip
+        ledger.add(1)  # its runs count in LearningRun.trial
+        status = digital_kernel.trial(
+            self.pt, pe, self.traj, self.ctl, *args, y, q, tau, u_nx, stats,
         )  # fmt: skip
         res = TrialResult(
             float(stats[0]), stats[1:3].copy(), float(stats[3]), status != 0,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ilc_gym.sim import digital_kernel, kernel
+from ilc_gym.sim import digital_kernel, kernel, ledger
 from ilc_gym.sim.simulator import ILCSimulator
 
 __all__ = ["LearningRun", "RunGroup"]
@@ -98,6 +98,7 @@ class LearningRun:
         docstring for the outputs).
         """
         sim = self.sim
+        ledger.add(self.n_runs)
         if self.n_runs == 1:
             self._trial_one(gains[0])
         elif self.digital:

@@ -32,7 +32,7 @@ from ilc_gym.physics.model import (
 )
 from ilc_gym.physics.params import ArmParams
 from ilc_gym.physics.trajectory import DesiredTrajectory, get_trajectory
-from ilc_gym.sim import kernel
+from ilc_gym.sim import kernel, ledger
 
 __all__ = [
     "DEFAULT_DIVERGENCE_BOUND",
@@ -304,6 +304,7 @@ class ILCSimulator:
         u0 = self._check_u(u0, "u0")
         e_out = np.zeros((n_trials, kernel.N_STATS))
         q_hist = np.zeros((n_trials if record else 1, self.n_samples, 4))
+        ledger.add(n_trials)
         div = kernel.run_single(
             self.pt, self.pe, self.traj, self.h, self.x0, u0, schedule,
             self.current_operator, self.divergence_bound, self.ext, e_out, q_hist,
@@ -330,6 +331,7 @@ class ILCSimulator:
         pe = self._per_run(models, self.pe, nb, "models")
         e_out = np.zeros((nb, n_trials, kernel.N_STATS))
         div = np.full(nb, -1, dtype=np.int64)
+        ledger.add(nb * n_trials)
         kernel.run_batch(
             pt, pe, self.traj, self.h, self.x0, self.zero_feedforward(), schedules,
             self.current_operator, self.divergence_bound, self.ext, e_out, div,
@@ -374,6 +376,7 @@ class ILCSimulator:
         )
         ext = self.ext if ext is None else _check_ext(ext)
         u, w = self._check_u(u, "u"), self._check_u(w, "w")
+        ledger.add(1)
         status = kernel.trial(
             self.pt, pe, self.traj, self.h, x0, u, w, g, self.current_operator,
             self.divergence_bound, ext, noise, q, u_nx, w_nx, stats,
