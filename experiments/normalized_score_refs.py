@@ -1,13 +1,15 @@
 """Write ``agents/study/scores.json``: the reference returns of the normalized score.
 
 Score 0 is the centre of the action box (action 0, what an untrained Gaussian policy
-plays on average), score 1 the best known policy of the task, both scored as the study
-scores them: ``TT3000DigitalILC-v0`` and ``TT3000ILC-v0`` by the referee's episode
-(``evaluate``, eval seed 0, as ``ladder`` and ``compare`` score), the robot family as
-``headroom`` does (the mean over held-out draws 0-15 and evaluation seeds 9000-9002).
-The best known return is the best of the committed results (the ladders, the refined
-``TT3000ILC-v0`` optimum and the sequential study's policies, constant or not); the
-centre's are computed here with the env. Run: ``python experiments/normalized_score_refs.py``.
+plays on average), score 1 the best known policy of the task, both as the referee
+judges every answer: ``TT3000DigitalILC-v0`` and ``TT3000ILC-v0`` by the mean return on
+the task's test set (:func:`agents.tuners.evaluate.judge`: 128 test seeds, one episode
+for the deterministic task), the robot family as ``headroom`` does (the mean over
+held-out draws 0-15 and evaluation seeds 9000-9002). Each reference keeps its standard
+error. The best known policy is the best test-set mean among the committed answers (the
+ladders' runs, the best constants, the ``TT3000ILC-v0`` re-check and the sequential
+study's policies, constant or not), so it scores 1 by construction. The centre's
+verdict is computed here with the env. Run: ``python experiments/normalized_score_refs.py``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from agents.study.headroom import _episodes
-from agents.tuners.evaluate import evaluate
+from agents.study.jobstore import read_job_file
+from agents.tuners.evaluate import judge
 from agents.tuners.protocol import EnvConfig, task_constants
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,42 +35,51 @@ def centre_gains(env_kwargs: dict) -> np.ndarray:
     return space.to_gains(np.zeros(4))
 
 
-def ladder_best(folder: str) -> tuple[float, str]:
-    s = json.loads((RESULTS / folder / "ladder.json").read_text())["summary"]
-    return float(
-        s["best_known"]
-    ), f"experiments/results/{folder}/ladder.json: {s['best_known_source']}"
+def _se(x: list[float]) -> float:
+    a = np.asarray(x, dtype=float)
+    return float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0
 
 
-def sequential_best(task: str, scored: str) -> list[tuple[float, str]]:
-    """Candidates from the committed sequential study: on the nominal tasks the referee's
-    episode (eval seed 0) of each fitted policy, on the family each row's held-out mean."""
+def ladder_best(folder: str) -> list[tuple[float, float, str]]:
+    """The best test-set mean among a committed ladder's runs."""
+    out = []
+    for p in sorted((RESULTS / folder / "jobs").glob("*.json")):
+        rec, _ = read_job_file(p)
+        t = rec.get("test") or {}
+        if "mean" in t:
+            out.append((float(t["mean"]), float(t["se"]), f"experiments/results/{folder}/"
+                        f"jobs/{p.name} (test-set mean)"))  # fmt: skip
+    return [max(out, key=lambda c: c[0])] if out else []
+
+
+def sequential_best(task: str) -> list[tuple[float, float, str]]:
+    """Every row of the committed sequential study with a policy: its judged mean (the test
+    set on the nominal tasks, the held-out draws on the family)."""
     path = RESULTS / "sequential" / "sequential.json"
     if not path.is_file():
         return []
     doc = json.loads(path.read_text())
-    rows = doc["results"].get(task, {})
     out = []
-    for name, row in rows.items():
-        if "policy" not in row or name == "best-constants":
-            continue
-        src = f"experiments/results/sequential/sequential.json: {task} {name}"
-        if scored == "family":
-            out.append((float(np.mean(row["returns"])), src + " (held-out mean)"))
-        else:
-            env = {"env_id": "TT3000DigitalILC-v0" if task == "digital" else "TT3000ILC-v0"}
-            ret = evaluate(row["policy"], env, eval_seed=0)["episode_return"]
-            out.append((ret, src + " (referee episode, eval seed 0)"))
+    for name, row in doc["results"].get(task, {}).items():
+        if "policy" in row:
+            src = f"experiments/results/sequential/sequential.json: {task} {name}"
+            out.append((float(np.mean(row["returns"])), _se(row["returns"]), src))
     return out
 
 
-def v0_refined() -> list[tuple[float, str]]:
-    path = RESULTS / "v0_optimum.json"
+def json_best(name: str, keys: tuple[str, ...]) -> list[tuple[float, float, str]]:
+    """Verdicts of a committed result file: ``doc[key]["test"]`` for each key."""
+    path = RESULTS / name
     if not path.is_file():
         return []
-    p = json.loads(path.read_text())["points"]["refined"]
-    return [(float(p["episode_return"]), "experiments/results/v0_optimum.json: refined "
-             f"{p['gains']}")]  # fmt: skip
+    doc = json.loads(path.read_text())
+    out = []
+    for k in keys:
+        t = (doc.get(k) or {}).get("test") if k else doc.get("test")
+        if t:
+            out.append((float(t["mean"]), float(t["se"]),
+                        f"experiments/results/{name}: {k or 'gains'}"))  # fmt: skip
+    return out
 
 
 def main() -> None:
@@ -81,15 +93,20 @@ def main() -> None:
                                "ladder_digital"), ("TT3000ILC-v0", {}, "ladder_v0")):  # fmt: skip
         g = centre_gains(env)
         short = "digital" if task == "TT3000DigitalILC-v0" else "v0"
-        cands = [ladder_best(folder), *(v0_refined() if short == "v0" else []),
-                 *sequential_best(short, "nominal")]  # fmt: skip
-        best, source = max(cands, key=lambda c: c[0])  # a tie keeps the earlier source
+        cands = [*ladder_best(folder), *sequential_best(short),
+                 *(json_best("best_constants.json", ("",)) if short == "digital" else
+                   json_best("v0_recheck.json", ("constants", "schedule", "switch")))]  # fmt: skip
+        best, best_se, source = max(cands, key=lambda c: c[0])  # a tie keeps the earlier
+        centre = judge(g, env)
         tasks[task] = {
-            "centre": evaluate(g, env, eval_seed=0)["episode_return"],
-            "centre_source": f"referee episode (eval seed 0) of the centre gains {g.tolist()}",
+            "centre": centre["mean"],
+            "centre_se": centre["se"],
+            "centre_source": f"the centre gains {g.tolist()}",
             "best": best,
+            "best_se": best_se,
             "best_source": source,
-            "scored_as": "one referee episode, eval seed 0 (ilc-gym ladder, compare)",
+            "scored_as": f"the mean return over the task's test set ({centre['n']} "
+            "episode(s), agents.tuners.evaluate.judge: ilc-gym ladder, compare, sequential)",
         }
     h = json.loads((RESULTS / "headroom_digital" / "headroom.json").read_text())
     fam = {"env_id": "TT3000DigitalILC-v0", "robot_family": "heldout"}
@@ -101,21 +118,24 @@ def main() -> None:
         centre += _episodes(kw, np.tile(g, (len(seeds), 1)), seeds).returns.tolist()
     oracle = [r for ev in h["evals"] for r in ev["returns"]["oracle"]]
     n = len(h["evals"])
-    fam_best = max([(float(np.mean(oracle)), "experiments/results/headroom_digital/"
-                     "headroom.json: the per-draw oracles' mean return"),
-                    *sequential_best("family", "family")], key=lambda c: c[0])  # fmt: skip
+    fam_best = max([(float(np.mean(oracle)), _se(oracle), "experiments/results/"
+                     "headroom_digital/headroom.json: the per-draw oracles' mean return"),
+                    *sequential_best("family")], key=lambda c: c[0])  # fmt: skip
     tasks["TT3000DigitalILC-v0/robot_family"] = {
         "centre": float(np.mean(centre)),
+        "centre_se": _se(centre),
         "centre_source": f"mean over {n} held-out draws x their 3 evaluation seeds of the "
         f"centre gains {g.tolist()}",
         "best": fam_best[0],
-        "best_source": fam_best[1],
+        "best_se": fam_best[1],
+        "best_source": fam_best[2],
         "scored_as": "mean over held-out draws 0-15 and eval seeds 9000-9002 (ilc-gym headroom)",
     }
     doc = {
-        "version": 2,
+        "version": 3,
         "definition": "score = (return - centre) / (best - centre): 0 for the centre of the "
-        "action box (action 0), 1 for the best known policy of the task",
+        "action box (action 0), 1 for the best known policy of the task, both their mean "
+        "returns on the task's test set",
         "made_by": "experiments/normalized_score_refs.py",
         "tasks": tasks,
     }
@@ -131,8 +151,12 @@ def render_md(doc: dict) -> str:
              "| task | 0: centre of the box | 1: best known | best known policy | scored as |",
              "|---|---|---|---|---|"]  # fmt: skip
     for task, t in doc["tasks"].items():
-        lines.append(f"| `{task}` | {t['centre']:.3f} | {t['best']:.3f} | {t['best_source']} "
-                     f"| {t['scored_as']} |")  # fmt: skip
+        lines.append(f"| `{task}` | {t['centre']:.3f} ± {t['centre_se']:.3f} | {t['best']:.3f} "
+                     f"± {t['best_se']:.3f} | {t['best_source']} | {t['scored_as']} |")  # fmt: skip
+    lines += ["", "Returns: mean ± standard error. A score below 0 does worse than the "
+              "centre of the box (not tuning at all); above 1, better than the best known "
+              "policy. One return unit is 1/(best - centre) in score: a small range on the "
+              "digital task, so compare scores as paired differences of returns."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

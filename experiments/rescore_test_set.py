@@ -35,7 +35,7 @@ from agents.tuners.methods import RL_METHODS
 from agents.tuners.protocol import EnvConfig, task_constants
 
 RESULTS = Path(__file__).resolve().parent / "results"
-LADDERS = ("ladder_digital", "ladder_v0")
+LADDERS = ("ladder_digital", "ladder_v0", "rl_tuned_digital", "rl_tuned_family")
 COMPARES = ("compare_digital", "compare_digital_quick")
 
 
@@ -69,8 +69,10 @@ def rescore_folder(folder: Path, cache: dict[str, Any]) -> tuple[int, int]:
                         "rl_overrides": command["rl_overrides"]}  # fmt: skip
             res = rec["result"]
             answer = res.get("policy") or res["gains"]
-        if job is not None and job != describe:
-            raise RuntimeError(f"{path}: its job {job} is not {describe}")
+        if job is not None:  # a checked file: its own header, as it was written
+            if job != describe:
+                raise RuntimeError(f"{path}: its job {job} is not {describe}")
+            describe = job
         if answer is None and det:
             # one deterministic episode: the referee's episode of the schedule the policy
             # played is its whole test set (any reset seed gives the same bits)

@@ -3,7 +3,8 @@
 Every ``ilc-gym ladder`` folder holds one JSON file per run, ``jobs/<key>.json``, and
 ``command.json`` (the task: env kwargs and RL overrides). A run is a flat record whose
 fields and types are :data:`RUN_FIELDS` (and, where present, :data:`OPTIONAL_FIELDS`;
-an absent ``stopped`` or ``unrefereed_trials`` reads as :data:`OPTIONAL_DEFAULTS`),
+an absent ``stopped`` or ``unrefereed_trials`` reads as :data:`OPTIONAL_DEFAULTS`; a
+``test`` verdict is checked to be whole and consistent),
 version :data:`RUN_SCHEMA_VERSION`; ``docs/archive.md`` says what each field means. A
 job file holds the record either bare (the committed baselines, written before job
 files were checked) or inside a checked ``ilc-gym-job/1`` file
@@ -33,7 +34,7 @@ __all__ = [
 ]
 
 #: the version of the run record :data:`RUN_FIELDS` describes
-RUN_SCHEMA_VERSION = 2
+RUN_SCHEMA_VERSION = 3
 #: the committed results (in a source checkout; absent from an installed wheel)
 RESULTS = Path(__file__).resolve().parents[2] / "experiments" / "results"
 #: the ladder folders of the archive, under :data:`RESULTS`
@@ -57,7 +58,7 @@ RUN_FIELDS: dict[str, str] = {
 #: field -> JSON type of the fields some records have
 OPTIONAL_FIELDS: dict[str, str] = {
     "wall_time": "float", "hyperparams_sha256": "str", "policy": "dict", "stopped": "bool",
-    "unrefereed_trials": "int",
+    "unrefereed_trials": "int", "test": "dict",
 }  # fmt: skip
 #: the value an optional field has when a record leaves it out (records of version 1 have
 #: neither): a run not stopped by the referee, with no trial simulated outside its budget
@@ -109,7 +110,30 @@ def check_run(record: Any) -> dict[str, Any]:
         raise ValueError(f"curve goes past trials_spent {record['trials_spent']}: {curve}")
     if not all(math.isfinite(g) for g in record["gains"]):
         raise ValueError(f"gains are not finite: {record['gains']}")
+    if "test" in record:
+        _check_verdict(record["test"])
     return record
+
+
+def _check_verdict(v: dict[str, Any]) -> None:
+    """A run's ``test`` field: the referee's verdict on the test set
+    (:func:`agents.tuners.evaluate.verdict`), or one that says why there is none."""
+    if v.get("split") != "test":
+        raise ValueError(f"run field 'test' is not a test-set verdict: {v!r}")
+    if "unavailable" in v:
+        if not isinstance(v["unavailable"], str) or set(v) != {"split", "unavailable"}:
+            raise ValueError(f"run field 'test' is not a test-set verdict: {v!r}")
+        return
+    keys = {"split", "n", "mean", "se", "iqm", "diverged", "returns"}
+    if set(v) != keys:
+        raise ValueError(f"run field 'test' has the fields {sorted(v)}, not {sorted(keys)}")
+    r = v["returns"]
+    if not (isinstance(r, list) and r and all(_is(x, "float") and math.isfinite(x) for x in r)):
+        raise ValueError("run field 'test' holds returns that are not finite numbers")
+    if v["n"] != len(r) or not math.isclose(v["mean"], math.fsum(r) / len(r), rel_tol=1e-9,
+                                            abs_tol=1e-12):  # fmt: skip
+        raise ValueError(f"run field 'test' is inconsistent: n {v['n']}, mean {v['mean']}, "
+                         f"{len(r)} returns")  # fmt: skip
 
 
 def load_runs(folder: str | Path) -> list[dict[str, Any]]:

@@ -199,7 +199,8 @@ def run_comparison(
     for spec in specs:
         d = store.load(job_id(spec["method"], spec["seed"]))
         rows.append({"method": d["method"], "seed": d["seed"],
-                     "result": TuningResult.from_dict(d["result"]), "eval": d["eval"]})  # fmt: skip
+                     "result": TuningResult.from_dict(d["result"]), "eval": d["eval"],
+                     "test": d.get("test")})  # fmt: skip
     return rows
 
 
@@ -228,7 +229,8 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     det = [
         {"method": r["method"], "seed": r["seed"],
-         "result": r["result"].to_dict(include_wall_time=False), "eval": r["eval"]}
+         "result": r["result"].to_dict(include_wall_time=False), "eval": r["eval"],
+         **({"test": r["test"]} if r.get("test") is not None else {})}
         for r in rows
     ]  # fmt: skip
     atomic_write_text(out / "results.json", json.dumps(det, indent=1))
@@ -239,20 +241,31 @@ def write_outputs(
             "episode_return"]  # fmt: skip
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["method", "seed", "Kp", "Kv", "Lp", "Lv", "schedule", *keys, "trials_spent"])
+    w.writerow(["method", "seed", "Kp", "Kv", "Lp", "Lv", "schedule", *keys, "trials_spent",
+                "test_mean", "test_se"])  # fmt: skip
     for r in rows:
         g = _final_gains(r["eval"])
+        t = r.get("test") or {}
         w.writerow([r["method"], r["seed"], *[f"{x:.6g}" for x in g],
                     r["result"].is_schedule, *[r["eval"][k] for k in keys],
-                    r["result"].trials_spent])  # fmt: skip
+                    r["result"].trials_spent, t.get("mean", ""), t.get("se", "")])  # fmt: skip
     atomic_write_text(out / "summary.csv", buf.getvalue())
     methods = list(dict.fromkeys(r["method"] for r in rows))
+    judged = all(r.get("test") is not None for r in rows)
     lines = [
         f"Budget: {budget} ILC trials per run; mean ± std over seeds "
-        f"{sorted({r['seed'] for r in rows})}. RL gains: the last trial of the schedule.",
+        f"{sorted({r['seed'] for r in rows})}. RL gains: the last trial of the schedule. "
+        + (
+            "Return: each run's answer judged on the task's test set (its mean return over "
+            f"{rows[0]['test']['n']} test episodes, the same for every run); e^max and "
+            "monotone: one display episode at reset seed 0."
+            if judged
+            else "Return: one episode at reset seed 0."
+        ),
         "",
         "| method | Kp | Kv | Lp | Lv | final e^max [rad] | peak e^max [rad] | monotone "
-        "| episode return | trials spent | wall time [s] |",
+        f"| {'test-set return' if judged else 'episode return'} | trials spent "
+        "| wall time [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     task = scores.task_key(env_kwargs) if env_kwargs is not None else None
@@ -260,20 +273,21 @@ def write_outputs(
         lines[0] += (f" Score: the normalized score (version {scores.SCORES_VERSION}, "
                      "agents/study/scores.json): 0 the centre of the action box, 1 the best "
                      f"known policy of {task}.")  # fmt: skip
-        lines[2] = lines[2].replace("| episode return |", "| episode return | score |")
+        lines[2] = lines[2].replace(" return |", " return | score |")
         lines[3] += "---|"
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
         gs = np.stack([_final_gains(r["eval"]) for r in rs])
         ev = [r["eval"] for r in rs]
+        ret = [r["test"]["mean"] if judged else r["eval"]["episode_return"] for r in rs]
         cells = [_fmt(gs[:, j].tolist()) for j in range(4)]
         cells += [
             _fmt([e["final_e_max"] for e in ev]),
             _fmt([e["peak_e_max"] for e in ev]),
             f"{np.mean([e['monotone_tol'] for e in ev]):.2f}",
-            _fmt([e["episode_return"] for e in ev], ".4g"),
+            _fmt(ret, ".4g"),
             *(
-                [_fmt([scores.normalized_score(task, e["episode_return"]) for e in ev], ".3f")]
+                [_fmt([scores.normalized_score(task, x) for x in ret], ".3f")]
                 if task is not None
                 else []
             ),

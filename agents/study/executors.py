@@ -16,7 +16,7 @@ import signal
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from agents.tuners.evaluate import evaluate
+from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import run_tuner
 from ilc_gym.common.cli import UsageError
 
@@ -26,7 +26,9 @@ EXECUTORS = ("local", "process", "ray")
 
 
 def run_job(spec: dict[str, Any]) -> dict[str, Any]:
-    """One (method, seed) job: tune, then evaluate; returns a JSON-ready row.
+    """One (method, seed) job: tune, then judge on the test set; returns a JSON-ready row
+    (``eval``: one display episode at reset seed 0; ``test``: the referee's verdict,
+    :func:`agents.tuners.evaluate.judge`).
 
     ``spec``: method, seed, budget, env_kwargs, rl_overrides, out (absolute path),
     storage (SQLite URL or None), run_dir (RL model folder or None). A pure function
@@ -47,8 +49,10 @@ def run_job(spec: dict[str, Any]) -> dict[str, Any]:
     for key in ("storage", "model_path"):  # paths relative to --out: results stay comparable
         if isinstance(res.extra.get(key), str):
             res.extra[key] = res.extra[key].replace(out, "<out>")
-    ev = evaluate(res, {k: v for k, v in env_kwargs.items() if k != "action_mode"})
-    return {"method": method, "seed": spec["seed"], "result": res.to_dict(), "eval": ev}
+    task = {k: v for k, v in env_kwargs.items() if k != "action_mode"}
+    ev = evaluate(res, task)  # one display episode (reset seed 0): e_l^max, monotone
+    return {"method": method, "seed": spec["seed"], "result": res.to_dict(), "eval": ev,
+            "test": judge(res, task)}  # the verdict: the test set  # fmt: skip
 
 
 def _ignore_sigint() -> None:  # pool workers: the driver alone handles Ctrl-C

@@ -194,6 +194,9 @@ def run_job(
         # a -tuned method's hyperparameter file (checked on resume; others: no key)
         **({"hyperparams_sha256": res.extra["hyperparams_sha256"]}
            if "hyperparams_sha256" in res.extra else {}),
+        # a stop for overspending, trials simulated outside the task (honest runs: no keys)
+        **({"stopped": True} if res.extra.get("stopped") else {}),
+        **({"unrefereed_trials": n} if (n := res.extra.get("unrefereed_trials", 0)) else {}),
         # the referee's verdict on the test set (last: a re-scored record has it there too)
         "test": judge(res, {k: v for k, v in env_kwargs.items() if k != "action_mode"}),
     }  # fmt: skip

@@ -279,10 +279,10 @@ def _ladder_section(name: str, folder: Path) -> list[str]:
     budgets = [str(b) for b in s["budgets"]]
     task = _ladder_task(folder, s)
     lines = [
-        f"Best known return {s['best_known']:.2f} ({s['best_known_source']}); target "
-        f"{s['target']:.2f} (best known - {s['margin']}). Final returns as the referee "
-        "scores them; IQM over seeds with its 95 % stratified bootstrap interval; seeds per "
-        "cell in `ladder.md`.",
+        f"Best known test-set mean return {s['best_known']:.2f} ({s['best_known_source']}); "
+        f"target {s['target']:.2f} (best known - {s['margin']}). Each run's final answer "
+        "judged on the task's test set; IQM over seeds of those means with its 95 % "
+        "stratified bootstrap interval; seeds per cell in `ladder.md`.",
         "",
         # the score column of ladder.md, next to each budget's IQM
         ladder.score_note(task) if task is not None
@@ -290,7 +290,7 @@ def _ladder_section(name: str, folder: Path) -> list[str]:
         "do not hold for this ladder's task (its env kwargs change the nominal one).",
         "",
         "| method | " + " | ".join(f"{b} trials" + (" | score" if task else "") for b in budgets)
-        + " | trials to target (anytime, median) | budget-aware |",
+        + " | budget to target (median) | budget-aware |",
         "|---|" + "---|" * (len(budgets) * (2 if task else 1) + 2),
     ]  # fmt: skip
     for m, per in s["per_budget"].items():
@@ -301,12 +301,17 @@ def _ladder_section(name: str, folder: Path) -> list[str]:
                 cells.append(ladder.score_cell(ladder.score_of_iqm(task, per[b]["IQM"]))
                              if b in per else "-")  # fmt: skip
         t = s["trials_to_target"][m]
-        top = t.get("anytime_budget", s["budgets"][-1])
-        med = (f"{t['anytime_median']:.0f} ({t['anytime_reached']}/{t['n_seeds']} seeds)"
-               if t["anytime_median"] is not None
-               else f"> {top} ({t['anytime_reached']}/{t['n_seeds']})")  # fmt: skip
+        if not per:  # no run of the method could be judged
+            continue
+        top = t["largest_budget"]
+        med = (f"{t['median_budget']:.0f} ({t['reached']}/{t['n_seeds']} seeds)"
+               if t["median_budget"] is not None
+               else f"> {top} ({t['reached']}/{t['n_seeds']})")  # fmt: skip
         aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
         lines.append(f"| {m} | " + " | ".join(cells) + f" | {med} | {aware} |")
+    if s.get("unjudged"):
+        lines += ["", "Not judged on the test set (the trained policy is not kept, so the "
+                  "referee cannot play it): " + ", ".join(s["unjudged"]) + "."]  # fmt: skip
     lines += ["", f"![{name}]({folder.name}/ladder.png)", ""]
     return lines
 

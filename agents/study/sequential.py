@@ -3,8 +3,8 @@
 On each task (``--tasks``: the digital benchmark, the paper's idealized task
 ``TT3000ILC-v0``, and the digital task's robot family), the study fits three policies
 with the same CMA-ES and the same budget on *training* episodes
-(:mod:`agents.tuners.sequential`, warm-started at the task's best constant gains
-:data:`BEST_CONSTANTS`, step ``--sigma0``):
+(:mod:`agents.tuners.sequential`, warm-started at :data:`WARM_START`, step
+``--sigma0``):
 
 - ``cmaes-constant``: constant gains (the control: what the same search finds
   without sequencing);
@@ -14,16 +14,17 @@ with the same CMA-ES and the same budget on *training* episodes
   falls below a fitted threshold, then the ``low`` gains);
 
 and, with ``--rl``, RL agents in the env's **residual** action mode (the action is a
-log-factor within ``--residual-decades`` of the best constants, so an untrained policy
-plays about the best constants) trained for ``--rl-timesteps`` env steps.
+log-factor within ``--residual-decades`` of the warm start, so an untrained policy
+plays about those gains) trained for ``--rl-timesteps`` env steps.
 
-Everything is then judged on **held-out** episodes none of them was fitted on, paired
-with the task's best constants on the same episodes: the digital task on reset seeds
-9000 .. 9000 + ``--eval-seeds`` - 1; ``TT3000ILC-v0`` (deterministic) on one episode;
-the robot family on its held-out draws 0 .. 15, each with reset seeds 9000 .. 9002
-(the ``ilc-gym headroom`` scoring), after fitting on the training split's robots.
-Training episodes are the tuner's :meth:`~agents.tuners.plugins.Task.training_seeds`,
-disjoint from these.
+Everything is then judged on episodes none of them was fitted on, paired with the
+task's best constant gains :data:`BEST_CONSTANTS` on the same episodes (selected on the
+validation set: ``experiments/best_constants.py``, ``experiments/v0_recheck.py``): the
+digital task on its test set (128 reset seeds of :mod:`ilc_gym.envs.splits`);
+``TT3000ILC-v0`` (deterministic) on its one test episode; the robot family on its
+held-out draws 0 .. 15, each with reset seeds 9000 .. 9002 (the ``ilc-gym headroom``
+scoring), after fitting on the training split's robots. Training episodes are the
+tuner's :meth:`~agents.tuners.plugins.Task.training_seeds`, disjoint from these.
 
 Per task and row: mean, IQM with a 95 % stratified bootstrap interval, the normalized
 score of the mean (:mod:`agents.study.scores`), and the paired difference from the best
@@ -49,20 +50,27 @@ import numpy as np
 from agents.study import scores, stats
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out, write_json_atomic
 from agents.tuners.budget import Episodes
-from agents.tuners.evaluate import policy_episodes, rollout_episodes
+from agents.tuners.evaluate import policy_episodes, rollout_episodes, split_seeds
 from agents.tuners.policies import ConstantGains, policy_from_dict
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
 
-__all__ = ["BEST_CONSTANTS", "TASKS", "SequentialConfig", "main", "run_study"]
+__all__ = ["BEST_CONSTANTS", "TASKS", "WARM_START", "SequentialConfig", "main", "run_study"]
 
 DIGITAL, V0 = "TT3000DigitalILC-v0", "TT3000ILC-v0"
-#: task -> (its best constant gains (Kp, Kv, Lp, Lv), where they come from)
-BEST_CONSTANTS: dict[str, tuple[tuple[float, ...], str]] = {
+#: the best constants of the digital task (experiments/results/best_constants.json)
+BEST_DIGITAL = (3528.342200436486, 105.05556097171699, 3428.0676446224734, 51.13116065492406)
+#: the best constants of TT3000ILC-v0 (experiments/results/v0_recheck.json)
+BEST_V0 = (19.9782592, 20.0, 20.0, 19.075)
+#: task -> (the gains every fit and every residual RL run starts from, where they come
+#: from): the constants the study was first built around (on the nominal tasks the best
+#: single episode of a committed run; a start only, never a baseline)
+WARM_START: dict[str, tuple[tuple[float, ...], str]] = {
     "digital": (
         (3528.342200436486, 105.05556097171699, 3428.0676446224734, 51.13116065492406),
-        "experiments/results/ladder_digital: best return, optuna-tpe budget 20000 seed 4",
+        "experiments/results/ladder_digital: optuna-tpe budget 20000 seed 4 (the best "
+        "single episode at reset seed 0)",
     ),
     "v0": (
         (19.9782592, 20.0, 20.0, 19.075),
@@ -73,10 +81,23 @@ BEST_CONSTANTS: dict[str, tuple[tuple[float, ...], str]] = {
         "experiments/results/headroom_digital: the robust gains (CMA-ES on 8 training robots)",
     ),
 }
+#: task -> (its best constant gains (Kp, Kv, Lp, Lv), where they come from): the
+#: baseline every row is paired with
+BEST_CONSTANTS: dict[str, tuple[tuple[float, ...], str]] = {
+    "digital": (
+        BEST_DIGITAL,
+        "experiments/results/best_constants.json: the best validation mean of every "
+        "committed constant answer, polished on training episodes",
+    ),
+    "v0": (BEST_V0, "experiments/results/v0_recheck.json: the polished constants"),
+    "family": WARM_START["family"],
+}
 TASKS = tuple(BEST_CONSTANTS)
+#: what the evaluation pieces are judged on (recorded in their job files)
+JUDGED_ON = "test set (ilc_gym.envs.splits); robot family: held-out draws 0-15 x seeds 9000-9002"
 FITS = ("cmaes-constant", "cmaes-schedule", "cmaes-switch")
 RL_ALGOS = ("ppo", "sac", "td3")
-EVAL_SEED = 9_000
+EVAL_SEED = 9_000  # the robot family's evaluation seeds per held-out draw start here
 #: the robot family's held-out draws and evaluation seeds per draw (``ilc-gym headroom``)
 FAMILY_DRAWS, FAMILY_EVAL_SEEDS = 16, 3
 
@@ -91,7 +112,6 @@ class SequentialConfig:
     sigma0: float = 0.15
     n_train_digital: int = 16
     n_train_family: int = 8
-    eval_seeds: int = 64
     rl: tuple[str, ...] = ()
     rl_tasks: tuple[str, ...] = ("digital",)
     rl_timesteps: int = 20_000
@@ -114,9 +134,8 @@ class SequentialConfig:
             seeds = list(range(EVAL_SEED, EVAL_SEED + FAMILY_EVAL_SEEDS))
             return [({"env_id": DIGITAL, "robot_family": "heldout", "heldout_index": i}, seeds)
                     for i in range(FAMILY_DRAWS)]  # fmt: skip
-        if task == "v0":
-            return [({"env_id": V0}, [EVAL_SEED])]
-        return [({"env_id": DIGITAL}, list(range(EVAL_SEED, EVAL_SEED + self.eval_seeds)))]
+        kw = {"env_id": V0 if task == "v0" else DIGITAL}
+        return [(kw, split_seeds(kw, "test"))]  # the task's test set
 
     def budget(self, task: str, method: str) -> int:
         """Trials of one fit: every generation plays popsize x n_train episodes, the first
@@ -141,7 +160,7 @@ def fit_piece(cfg: SequentialConfig, task: str, method: str) -> dict[str, Any]:
     pop = cfg.popsize if kind != "constant" else max(4, cfg.popsize - 2)
     tuner = SequentialTuner(kind, FitConfig(
         n_train=cfg.n_train(task), popsize=pop, sigma0=cfg.sigma0,
-        start=BEST_CONSTANTS[task][0], max_generations=cfg.generations))  # fmt: skip
+        start=WARM_START[task][0], max_generations=cfg.generations))  # fmt: skip
     res = run_tuner(tuner, cfg.budget(task, method), cfg.seed, cfg.fit_kwargs(task))
     policy = res.policy or ConstantGains(res.gains).to_dict()
     n = cfg.n_train(task)
@@ -172,7 +191,7 @@ def rl_piece(cfg: SequentialConfig, task: str, algo: str, seed: int, out: Path) 
     episodes (deterministic policy, closed loop)."""
     from agents.tuners.rl import RLTuner
 
-    base = list(BEST_CONSTANTS[task][0])
+    base = list(WARM_START[task][0])
     res_kw = {"action_mode": "residual", "base_gains": base,
               "residual_decades": cfg.residual_decades}  # fmt: skip
     tuner = RLTuner(algo, "residual", hyperparams={"n_timesteps": cfg.rl_timesteps},
@@ -195,7 +214,9 @@ def rl_piece(cfg: SequentialConfig, task: str, algo: str, seed: int, out: Path) 
 # -- the study ---------------------------------------------------------------------------
 def run_study(cfg: SequentialConfig, out: Path, *, progress: bool = True) -> dict[str, Any]:
     """Run (or resume) every piece under ``out/jobs``; return every record by task."""
-    store = JobStore(out / "jobs")
+    # a fit is a fit wherever it is judged; the pieces that judge say on what
+    store = JobStore(out / "jobs", describe=lambda key: {"key": key} if key.startswith("fit__")
+                     else {"key": key, "judged_on": JUDGED_ON})  # fmt: skip
     walls: dict[str, float] = {}
     t_start = time.perf_counter()
     n_rl = len(cfg.rl) * cfg.rl_seeds
@@ -283,7 +304,8 @@ def _fmt_policy(p: dict[str, Any]) -> str:
 
 
 def render(results: dict[str, Any], summary: dict[str, Any], cfg: SequentialConfig) -> str:
-    names = {"digital": f"{DIGITAL} ({cfg.eval_seeds} held-out seeds)",
+    n_test = len(cfg.eval_sets("digital")[0][1])
+    names = {"digital": f"{DIGITAL} ({n_test} test seeds)",
              "v0": f"{V0} (deterministic: one episode)",
              "family": f"robot family ({FAMILY_DRAWS} held-out draws x {FAMILY_EVAL_SEEDS} "
                        "seeds)"}  # fmt: skip
@@ -354,7 +376,6 @@ def _main(argv: list[str] | None) -> int:
                        ("popsize", "candidates per generation (constant gains: 2 fewer)"),
                        ("n_train_digital", "training episodes per candidate, digital task"),
                        ("n_train_family", "training robots per candidate, robot family"),
-                       ("eval_seeds", "held-out seeds, digital task"),
                        ("rl_timesteps", "env steps of each residual RL run"),
                        ("rl_seeds", "seeds of each residual RL agent"),
                        ("seed", "seed of the fits")):  # fmt: skip
@@ -391,7 +412,7 @@ def _main(argv: list[str] | None) -> int:
     )
     p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
     a = p.parse_args(argv)
-    for name in ("generations", "n_train_digital", "n_train_family", "eval_seeds", "rl_seeds"):
+    for name in ("generations", "n_train_digital", "n_train_family", "rl_seeds"):
         if getattr(a, name) < 1:
             raise UsageError(f"--{name.replace('_', '-')}", f"must be >= 1, got {getattr(a, name)}")
     if a.popsize < 4:
@@ -407,7 +428,7 @@ def _main(argv: list[str] | None) -> int:
     cfg = SequentialConfig(
         tasks=tuple(dict.fromkeys(a.tasks)), generations=a.generations, popsize=a.popsize,
         sigma0=a.sigma0, n_train_digital=a.n_train_digital, n_train_family=a.n_train_family,
-        eval_seeds=a.eval_seeds, rl=tuple(dict.fromkeys(a.rl)),
+        rl=tuple(dict.fromkeys(a.rl)),
         rl_tasks=tuple(dict.fromkeys(a.rl_tasks)), rl_timesteps=a.rl_timesteps,
         rl_seeds=a.rl_seeds, residual_decades=a.residual_decades, seed=a.seed,
     )  # fmt: skip
@@ -424,6 +445,7 @@ def _main(argv: list[str] | None) -> int:
     (out / "sequential.md").write_text(text)
     write_json_atomic(out / "sequential.json", {
         "config": asdict(cfg), "best_constants": {t: BEST_CONSTANTS[t][1] for t in cfg.tasks},
+        "warm_start": {t: WARM_START[t][1] for t in cfg.tasks},
         "summary": summary, "results": results})  # fmt: skip
     plot(results, out / "sequential.png")
     print(text)
