@@ -2,7 +2,8 @@
 
 One protocol (:mod:`agents.tuners.protocol`): every tuner is called as
 ``tuner.tune(budget, seed, env_kwargs)`` and returns a :class:`TuningResult`, scored by
-one referee, :func:`evaluate`. The tuners and the referee are importable from here
+one referee: :func:`judge` on the task's held-out test set (:mod:`ilc_gym.envs.splits`),
+:func:`evaluate` for one display episode. The tuners and the referee are importable from here
 (``agents.GridTuner``), wherever their modules live; the optional ones (Optuna, the RL
 agents, which need the ``tune`` and ``rl`` extras) are imported on first use. So are
 the protocol of an outside tuner (:class:`Task`, :class:`TaskTuner`, :class:`BudgetSpent`,
@@ -42,6 +43,7 @@ __all__ = [
     "Tuner",
     "TuningResult",
     "evaluate",
+    "judge",
     "load_runs",
     "load_tuner",
     "make_tuner",
@@ -65,6 +67,7 @@ _HOMES = {
     "RLTuner": "agents.tuners.rl",
     "PolicyPredictor": "agents.tuners.evaluate",
     "evaluate": "agents.tuners.evaluate",
+    "judge": "agents.tuners.evaluate",
     "make_tuner": "agents.tuners.methods",
     "run_tuner": "agents.tuners.methods",
     "BudgetSpent": "agents.tuners.plugins",

@@ -39,6 +39,7 @@ from ilc_gym.envs.digital_env import DIGITAL_ENV_DEFAULTS as DIGITAL_ENV_DEFAULT
 from ilc_gym.envs.digital_env import TT3000DigitalILCEnv
 from ilc_gym.envs.ilc_env import TT3000ILCEnv, gains_to_action
 from ilc_gym.envs.registration import DIGITAL_ENV_ID, ENV_ID, ENV_IDS, VERTICAL_ENV_ID
+from ilc_gym.envs.splits import test_seeds, validation_seeds
 from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
 
 __all__ += [
@@ -50,4 +51,6 @@ __all__ += [
     "TT3000ILCEnv",
     "TT3000ILCVectorEnv",
     "gains_to_action",
+    "test_seeds",
+    "validation_seeds",
 ]

@@ -97,8 +97,9 @@ def test_a_rescored_job_is_byte_identical_to_a_fresh_one(tmp_path):
     # keys in sorted order: a bare record's job is rebuilt from command.json, which is
     # written sorted (a job file's own header, where it has one, is kept as it is)
     kw = '{"budget": 10, "n_samples": 201}'
-    assert ladder.main(["--methods", "grid", "optuna-tpe", "--budgets", "20", "--seeds", "2",
-                        "--env", "TT3000ILC-v0", "--env-kwargs", kw, "--out", str(out)]) == 0  # fmt: skip
+    argv = ["--methods", "grid", "optuna-tpe", "--budgets", "20", "--seeds", "2",
+            "--env", "TT3000ILC-v0", "--env-kwargs", kw, "--out", str(out)]  # fmt: skip
+    assert ladder.main(argv) == 0
     jobs = sorted((out / "jobs").glob("*.json"))
     fresh = {p.name: p.read_bytes() for p in jobs}
     for p in jobs:  # the bare record of the same job, without its verdict
@@ -135,3 +136,14 @@ def test_a_committed_verdict_reproduces_on_its_first_test_seeds(key):
     rec, _ = read_job_file(RESULTS / "ladder_digital" / "jobs" / f"{key}.json")
     v = judge(record_answer(rec), DIGITAL, n=4)
     assert v["returns"] == rec["test"]["returns"][:4]
+
+
+def test_the_tuners_page_judge_example_runs_as_written(capsys):
+    text = (ROOT / "docs" / "tuners.md").read_text()
+    import re
+
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S)
+                 if "from agents import judge" in b)  # fmt: skip
+    exec(block, {})
+    line = capsys.readouterr().out.strip()
+    assert re.fullmatch(r"[+-]\d+\.\d\d ± \d+\.\d\d", line), line

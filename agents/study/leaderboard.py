@@ -11,12 +11,14 @@ folder whose task has no references (other env kwargs) is skipped, and said so.
 Writes to --out:
 
 - leaderboard.md / leaderboard.json: per task, method and budget the normalized score
-  of the referee's final return, IQM with its 95 % stratified bootstrap interval over
-  seeds, and the number of seeds;
-- leaderboard_ecdf.png: COCO-style runtime distributions, per task: for targets evenly
-  spaced in score from 0 to 1 (--targets), the fraction of (run, target) pairs whose
-  best-so-far score (the tuner's own episode returns, normalized) reached the target
-  against the trials spent (log axis), in each method's largest-budget runs.
+  of each run's final answer as the referee judged it on the task's test set (the
+  record's ``test`` mean), IQM with its 95 % stratified bootstrap interval over seeds,
+  and the number of seeds. A run without a test-set verdict is left out, and the notes
+  say so;
+- leaderboard_ecdf.png: COCO-style runtime distributions on test-set values, per task:
+  for targets evenly spaced in score from 0 to 1 (--targets), the fraction of (seed,
+  target) pairs whose run at some budget up to x scored at least the target on the test
+  set, against the trial budget x (log axis), up to each method's largest budget.
 
 A method that appears in more than one folder of the same task is labelled with its
 folder name as well. A run that simulated trials outside its budget
@@ -80,6 +82,12 @@ def _refereed(folder: Path, recs: list[dict[str, Any]], notes: list[str]) -> lis
             notes.append(f"{folder}: {where} dropped: it simulated {outside} trials outside "
                          "its budget (unrefereed_trials)")  # fmt: skip
             continue
+        v = r.get("test")
+        if not v or "mean" not in v:
+            why = (v or {}).get("unavailable", "it has no test-set verdict (rerun its ladder "
+                                               "with this version to judge it)")  # fmt: skip
+            notes.append(f"{folder}: {where} left out: not judged on the test set ({why})")
+            continue
         if r.get("stopped", OPTIONAL_DEFAULTS["stopped"]):
             notes.append(f"{folder}: {where} was stopped for asking more than its budget "
                          "and is charged the whole budget")  # fmt: skip
@@ -113,11 +121,11 @@ def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
         for r in recs:
             m = r["method"]
             label = m if len(seen[(task, m)]) == 1 else f"{m} ({folder.name})"
+            ret = float(r["test"]["mean"])
             runs.append({
                 "task": task, "method": label, "budget": int(r["budget"]),
-                "seed": int(r["seed"]), "return": float(r["episode_return"]),
-                "score": scores.normalized_score(task, r["episode_return"]),
-                "curve": [[int(t), scores.normalized_score(task, s)] for t, s in r["curve"]],
+                "seed": int(r["seed"]), "return": ret,
+                "score": scores.normalized_score(task, ret),
             })  # fmt: skip
     return runs, notes
 
@@ -140,28 +148,35 @@ def table(runs: list[dict[str, Any]], *, reps: int = 2000) -> dict[str, Any]:
 def ecdf(
     runs: list[dict[str, Any]], targets: np.ndarray, grid: np.ndarray
 ) -> dict[tuple[str, str], np.ndarray]:
-    """(task, method) -> fraction of (run, target) pairs reached by each trial count of
-    ``grid``, over each method's largest-budget runs."""
+    """(task, method) -> fraction of (seed, target) pairs reached by each trial count of
+    ``grid``, on test-set values (fixed budget, as COCO reads runtime on the noiseless
+    value): a seed reaches a target at the smallest budget whose run's answer scores at
+    least the target on the test set. NaN past the method's largest budget (nothing is
+    known there), so a 400-trial run is not drawn out to 20,000."""
     out = {}
     for task, m in dict.fromkeys((r["task"], r["method"]) for r in runs):
         rm = [r for r in runs if r["task"] == task and r["method"] == m]
         top = max(r["budget"] for r in rm)
+        seeds = sorted({r["seed"] for r in rm if r["budget"] == top})
         hits = np.zeros(grid.shape)
-        n = 0
-        for r in (r for r in rm if r["budget"] == top):
+        for sd in seeds:
             best = np.full(grid.shape, -np.inf)
-            for t, s in r["curve"]:
-                best[grid >= t] = np.maximum(best[grid >= t], s)
+            for r in (r for r in rm if r["seed"] == sd):
+                at = grid >= r["budget"]
+                best[at] = np.maximum(best[at], r["score"])
             hits += (best[None, :] >= targets[:, None]).sum(axis=0)
-            n += len(targets)
-        out[(task, m)] = hits / n
+        y = hits / (len(seeds) * len(targets))
+        y[grid > top] = np.nan
+        out[(task, m)] = y
     return out
 
 
 def _markdown(tab: dict[str, Any], notes: list[str]) -> str:
     lines = [f"Normalized score (version {scores.SCORES_VERSION}, agents/study/scores.json: 0 "
-             "the centre of the action box, 1 the best known policy) of the referee's final "
-             "return: IQM over seeds [95 % stratified bootstrap interval] (seeds)."]  # fmt: skip
+             "the centre of the action box, 1 the best known policy) of each run's final "
+             "answer, judged on the task's test set: IQM over seeds [95 % stratified "
+             "bootstrap interval] (seeds). Below 0: worse than the centre of the box (not "
+             "tuning at all); above 1: better than the best known policy."]  # fmt: skip
     for task, per in tab.items():
         budgets = sorted({int(b) for m in per.values() for b in m})
         lines += ["", f"## {task}", "", "| method | " + " | ".join(map(str, budgets)) + " |",
@@ -184,7 +199,7 @@ def _plot(curves: dict, grid: np.ndarray, n_targets: int, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     tasks = sorted({t for t, _ in curves})
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4.4), squeeze=False)
     colors = list(plt.cm.tab20.colors[::2]) + list(plt.cm.tab20.colors[1::2])  # 20 distinct
     for ax, task in zip(axes[0], tasks, strict=True):
         ax.set_prop_cycle(color=colors)
@@ -193,12 +208,19 @@ def _plot(curves: dict, grid: np.ndarray, n_targets: int, path: Path) -> None:
                 ax.step(grid, y, where="post", lw=1.3, label=m)
         ax.set_xscale("log")
         ax.set_ylim(0, 1.02)
-        ax.set_xlabel("ILC trials spent (log)")
-        ax.set_ylabel(f"fraction of (run, target) pairs, {n_targets} targets in score 0..1")
+        ax.set_xlabel("trial budget (log)")
+        ax.set_ylabel(f"fraction of (seed, target) pairs reached\n({n_targets} targets in "
+                      "score 0..1, test-set values)")  # fmt: skip
         ax.set_title(task, fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    for ax in axes[0][1:]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="center right", fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.8, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -230,7 +252,8 @@ def _main(argv: list[str]) -> int:
     tab = table(runs)
     targets = np.linspace(0.0, 1.0, args.targets)
     top = max(r["budget"] for r in runs)
-    grid = np.unique(np.geomspace(1, top, 300).astype(int))
+    low = min(r["budget"] for r in runs)
+    grid = np.unique(np.geomspace(low, top, 300).astype(int))
     curves = ecdf(runs, targets, grid)
     args.out.mkdir(parents=True, exist_ok=True)
     text = _markdown(tab, notes)
