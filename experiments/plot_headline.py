@@ -1,11 +1,12 @@
-"""The README's headline figure: best return so far against ILC trials, on both tasks.
+"""The README's headline figure: the test-set return of each method's answers against budget.
 
 Reads the committed budget ladders (``ladder_digital/ladder.json`` for
-``TT3000DigitalILC-v0``, ``ladder_v0/ladder.json`` for ``TT3000ILC-v0``) and plots,
-for each method, the IQM over seeds of the best return found so far in its
-largest-budget runs (lines) and of the final return of its runs at each budget of the
-ladder (dots), with the ladder's target (best known return minus its margin).
-It runs nothing; the numbers are those of the committed study.
+``TT3000DigitalILC-v0``, ``ladder_v0/ladder.json`` for ``TT3000ILC-v0``) and plots, for
+each method, the IQM over seeds of its runs' test-set mean returns at each budget of the
+ladder (each run's final answer judged on the task's test set), with its 95 % stratified
+bootstrap interval, and the ladder's target (the best known test-set mean minus its
+margin). Methods whose runs have no test-set verdict (RL rows whose policies are not
+kept) are left out. It runs nothing; the numbers are those of the committed study.
 
     python experiments/plot_headline.py --out experiments/results/best_so_far.png
 """
@@ -20,8 +21,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-import numpy as np
-from scipy.stats import trim_mean
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PANELS = (
@@ -42,57 +41,36 @@ METHODS = (
 )
 
 
-def best_so_far(records: list[dict], method: str, grid: np.ndarray) -> np.ndarray | None:
-    """IQM over seeds of the best-so-far return on ``grid``, from the method's largest runs.
-
-    A run's ``curve`` lists (trials spent, best return so far) at each improvement; the
-    IQM is the 25 %-trimmed mean (rliable's definition). Points past the method's
-    largest budget, or before every seed has a result, are NaN.
-    """
-    runs = [r for r in records if r["method"] == method]
-    if not runs:
-        return None
-    top = max(r["budget"] for r in runs)
-    curves = []
-    for r in (r for r in runs if r["budget"] == top):
-        y = np.full(grid.shape, np.nan)
-        for trials, score in r["curve"]:
-            y[grid >= trials] = score
-        y[grid > top] = np.nan
-        curves.append(y)
-    c = np.stack(curves)
-    out = np.full(grid.shape, np.nan)
-    ok = np.all(np.isfinite(c), axis=0)
-    out[ok] = trim_mean(c[:, ok], 0.25, axis=0)
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=RESULTS / "best_so_far.png", help="PNG path")
     args = p.parse_args(argv)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.0), sharey=True)
     colors = plt.cm.tab10.colors
     for ax, (title, path) in zip(axes, PANELS, strict=True):
-        ladder = json.loads(path.read_text())
-        summary, records = ladder["summary"], ladder["records"]
-        grid = np.unique(np.geomspace(1, summary["budgets"][-1], 300).astype(int))
+        summary = json.loads(path.read_text())["summary"]
         for color, m in zip(colors, METHODS, strict=False):
-            y = best_so_far(records, m, grid)
-            if y is None:
+            per = summary["per_budget"].get(m) or {}
+            if not per:  # not judged on the test set
                 continue
-            ax.semilogx(grid, y, lw=1.4, color=color, label=m)
-            per = summary["per_budget"][m]  # final return of the runs at each budget
             b = sorted(int(k) for k in per)
-            ax.plot(b, [per[str(k)]["IQM"][0] for k in b], "o", ms=3.5, color=color)
+            q = [per[str(k)]["IQM"] for k in b]
+            ax.semilogx(b, [x[0] for x in q], "o-", ms=3.5, lw=1.3, color=color, label=m)
+            ax.fill_between(b, [x[1] for x in q], [x[2] for x in q], color=color, alpha=0.12)
         ax.axhline(summary["target"], color="k", ls="--", lw=0.8, label="target")
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("ILC trials spent")
+        ax.set_xlabel("trial budget of the run")
         ax.set_ylim(-160, -5)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("best episode return so far\n(IQM over seeds)")
-    axes[1].legend(fontsize=7, ncol=2, loc="lower right")
-    fig.tight_layout()
+    axes[0].set_ylabel("test-set mean return of the answer\n(IQM over seeds, 95 % CI)")
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="center right", fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
     plt.close(fig)

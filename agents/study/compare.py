@@ -341,19 +341,26 @@ def _plots(rows: list[dict[str, Any]], methods: list[str], out: Path, budget: in
     plt.close(fig)
 
     grid = np.linspace(0, budget, 201)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = plt.subplots(figsize=(8.5, 4.2))
     for m in methods:
         ys = np.stack([_best_so_far(r["result"], grid) for r in rows if r["method"] == m])
         with warnings.catch_warnings():  # all-NaN columns before a method's first result
             warnings.simplefilter("ignore", RuntimeWarning)
             mean = np.nanmean(ys, axis=0)
-        ax.plot(grid, mean, label=m, lw=1.3)
+        (line,) = ax.plot(grid, mean, label=m, lw=1.3)
+        test = [r["test"]["mean"] for r in rows if r["method"] == m and r.get("test")]
+        if test:  # the verdict: the answers' test-set means, at the budget
+            ax.errorbar([budget], [np.mean(test)], yerr=[[np.mean(test) - min(test)],
+                        [max(test) - np.mean(test)]], fmt="o", color=line.get_color(),
+                        capsize=3)  # fmt: skip
     ax.set_xlabel("ILC trials spent")
-    ax.set_ylabel("best score so far (episode return)")
-    ax.set_title("best-so-far vs trials (RL: training-episode returns)", fontsize=9)
+    ax.set_ylabel("return")
+    ax.set_title("lines: the tuners' own best episode so far (RL: training episodes), "
+                 "mean over seeds; dots: the answers' test-set means (mean, min to max)",
+                 fontsize=7)  # fmt: skip
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="center right", fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.8, 1))
     fig.savefig(out / "best_so_far.png", dpi=110)
     plt.close(fig)
 

@@ -27,7 +27,7 @@ from agents.study.options import (
     env_kwargs_from_args,
     refuse_unless,
 )
-from agents.tuners.evaluate import evaluate
+from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import METHODS, RL_METHODS, file_key, method_type, run_tuner
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
@@ -114,13 +114,15 @@ def _main(argv: list[str]) -> int:
         # goes to timing.json), so a resumed run's file equals an uninterrupted run's
         atomic_write_text(path, json.dumps(res.to_dict(include_wall_time=False), indent=1))
         atomic_write_text(out / "timing.json", json.dumps({"wall_time": res.wall_time}) + "\n")
-    ev = evaluate(res, env_kwargs)
+    ev = evaluate(res, env_kwargs)  # one display episode (reset seed 0)
+    v = judge(res, env_kwargs)  # the verdict: the task's test set
     g = ev["gains"] if not res.is_schedule else ev["gains"][-1]
     print(f"{res.method} seed {args.seed}: gains {[round(x, 4) for x in g]}"
-          f"{' (last of schedule)' if res.is_schedule else ''}, final e_max "
-          f"{ev['final_e_max']:.3e} rad, peak {ev['peak_e_max']:.3e} rad, monotone_tol "
-          f"{ev['monotone_tol']}, return {ev['episode_return']:.2f}, trials {res.trials_spent}"
-          f"/{args.budget}, wall {res.wall_time:.1f} s -> {path}")  # fmt: skip
+          f"{' (last of schedule)' if res.is_schedule else ''}; test-set return "
+          f"{v['mean']:.2f} ± {v['se']:.2f} ({v['n']} episode{'s' * (v['n'] > 1)}); at reset "
+          f"seed 0: final e_max {ev['final_e_max']:.3e} rad, peak {ev['peak_e_max']:.3e} rad, "
+          f"monotone_tol {ev['monotone_tol']}; trials {res.trials_spent}/{args.budget}, wall "
+          f"{res.wall_time:.1f} s -> {path}")  # fmt: skip
     return 0
 
 
