@@ -14,7 +14,7 @@ sequential study paired against) is a candidate. The script
    study used before (the best single episode at reset seed 0).
 
 Writes ``experiments/results/best_constants.json`` and ``.md``. Run:
-``python experiments/best_constants.py`` (about 10 to 15 minutes on 2 cores). Every
+``python experiments/best_constants.py`` (2,062 s on 2 cores shared with other jobs). Every
 number is deterministic; wall times go to the JSON's ``wall_time`` field only.
 """
 

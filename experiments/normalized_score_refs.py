@@ -82,6 +82,16 @@ def json_best(name: str, keys: tuple[str, ...]) -> list[tuple[float, float, str]
     return out
 
 
+def v0_recheck() -> list[tuple[float, float, str]]:
+    """The best policies of the deterministic task's re-check: one episode each (SE 0)."""
+    path = RESULTS / "v0_recheck.json"
+    if not path.is_file():
+        return []
+    doc = json.loads(path.read_text())
+    return [(float(doc[k]["return"]), 0.0, f"experiments/results/v0_recheck.json: {k}")
+            for k in ("best_constants", "best_schedule", "best_switch_rule")]  # fmt: skip
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=OUT, help=f"output file (default {OUT})")
@@ -95,7 +105,7 @@ def main() -> None:
         short = "digital" if task == "TT3000DigitalILC-v0" else "v0"
         cands = [*ladder_best(folder), *sequential_best(short),
                  *(json_best("best_constants.json", ("",)) if short == "digital" else
-                   json_best("v0_recheck.json", ("constants", "schedule", "switch")))]  # fmt: skip
+                   v0_recheck())]  # fmt: skip
         best, best_se, source = max(cands, key=lambda c: c[0])  # a tie keeps the earlier
         centre = judge(g, env)
         tasks[task] = {

@@ -259,19 +259,23 @@ def test_the_docs_gain_policy_example_runs(capsys):
     assert np.isfinite(float(out[0])) and "phase_schedule" in out[1]
 
 
-def test_the_studys_best_constants_are_the_committed_ones():
-    """``ilc-gym sequential`` pairs every row with these gains: each must be the committed
-    result its source names (exact floats)."""
+def test_the_studys_best_constants_and_warm_starts_are_the_committed_ones():
+    """``ilc-gym sequential`` pairs every row with its task's best constants and starts
+    every fit from its warm start: each must be the committed result its source names
+    (exact floats)."""
     from pathlib import Path
 
-    from agents.study.sequential import BEST_CONSTANTS
+    from agents.study.sequential import BEST_CONSTANTS, WARM_START
 
     res = Path(__file__).resolve().parents[1] / "experiments" / "results"
-    lad = json.loads((res / "ladder_digital" / "ladder.json").read_text())["records"]
-    assert (
-        list(BEST_CONSTANTS["digital"][0]) == max(lad, key=lambda r: r["episode_return"])["gains"]
-    )
-    v0 = json.loads((res / "v0_optimum.json").read_text())["points"]["refined"]["gains"]
-    assert list(BEST_CONSTANTS["v0"][0]) == v0
+    best = json.loads((res / "best_constants.json").read_text())
+    assert list(BEST_CONSTANTS["digital"][0]) == best["gains"]
+    v0 = json.loads((res / "v0_recheck.json").read_text())
+    assert list(BEST_CONSTANTS["v0"][0]) == v0["best_constants"]["gains"]
+    lad = [json.loads(p.read_text()) for p in (res / "ladder_digital" / "jobs").glob("*.json")]
+    seed0 = max((d["data"] for d in lad), key=lambda r: r["episode_return"])
+    assert list(WARM_START["digital"][0]) == seed0["gains"]  # the best single seed-0 episode
+    v0_opt = json.loads((res / "v0_optimum.json").read_text())["points"]["refined"]["gains"]
+    assert list(WARM_START["v0"][0]) == v0_opt
     fam = json.loads((res / "headroom_digital" / "headroom.json").read_text())["robust"]
-    assert list(BEST_CONSTANTS["family"][0]) == fam
+    assert list(BEST_CONSTANTS["family"][0]) == list(WARM_START["family"][0]) == fam

@@ -60,9 +60,9 @@ __all__ = ["BEST_CONSTANTS", "TASKS", "WARM_START", "SequentialConfig", "main", 
 
 DIGITAL, V0 = "TT3000DigitalILC-v0", "TT3000ILC-v0"
 #: the best constants of the digital task (experiments/results/best_constants.json)
-BEST_DIGITAL = (3528.342200436486, 105.05556097171699, 3428.0676446224734, 51.13116065492406)
+BEST_DIGITAL = (4577.043583807399, 106.2716967046864, 5297.256525271286, 35.77575464195349)
 #: the best constants of TT3000ILC-v0 (experiments/results/v0_recheck.json)
-BEST_V0 = (19.9782592, 20.0, 20.0, 19.075)
+BEST_V0 = (19.451679693374118, 20.0, 20.0, 19.28677670177836)
 #: task -> (the gains every fit and every residual RL run starts from, where they come
 #: from): the constants the study was first built around (on the nominal tasks the best
 #: single episode of a committed run; a start only, never a baseline)
@@ -89,7 +89,11 @@ BEST_CONSTANTS: dict[str, tuple[tuple[float, ...], str]] = {
         "experiments/results/best_constants.json: the best validation mean of every "
         "committed constant answer, polished on training episodes",
     ),
-    "v0": (BEST_V0, "experiments/results/v0_recheck.json: the polished constants"),
+    "v0": (
+        BEST_V0,
+        "experiments/results/v0_recheck.json: the best constants, polished by a "
+        "multi-start local search from the committed ones",
+    ),
     "family": WARM_START["family"],
 }
 TASKS = tuple(BEST_CONSTANTS)
