@@ -116,7 +116,8 @@ def main() -> None:
             "best_se": best_se,
             "best_source": source,
             "scored_as": f"the mean return over the task's test set ({centre['n']} "
-            "episode(s), agents.tuners.evaluate.judge: ilc-gym ladder, compare, sequential)",
+            f"episode{'s' * (centre['n'] > 1)}, agents.tuners.evaluate.judge: ilc-gym "
+            "ladder, compare, sequential)",
         }
     h = json.loads((RESULTS / "headroom_digital" / "headroom.json").read_text())
     fam = {"env_id": "TT3000DigitalILC-v0", "robot_family": "heldout"}

@@ -174,7 +174,11 @@ def markdown(out: dict) -> str:
     pts = out["points"]
     c = pts["corner"]["episode_return"]
     lines = [
-        "# The best gains of TT3000ILC-v0",
+        "# The corner of TT3000ILC-v0's gain box against the edge",
+        "",
+        "The best constants and the best policy of the task are in `v0_recheck.md` (a "
+        "multi-start search: constants (19.45, 20, 20, 19.29) at -12.373, a two-phase "
+        "schedule at -11.870).",
         "",
         f"Made by `{out['command']}`; every return is a referee episode (eval seed 0) of "
         "the deterministic task.",

@@ -41,6 +41,8 @@ def _of_type(value, kind: str) -> bool:
               "bool": lambda v: type(v) is bool}  # fmt: skip
     if kind in scalar:
         return scalar[kind](value)
+    if kind == "dict":
+        return type(value) is dict
     if kind == "list[float] (4)":
         return type(value) is list and len(value) == 4 and all(type(v) is float for v in value)
     if kind == "list[[int, float]]":
@@ -102,8 +104,8 @@ def test_the_compare_runs_are_ladder_runs_whose_curve_is_their_logs_best_so_far(
     assert len(files) == FOLDERS[name]
     for path in files:
         run, job = read_job_file(path)
-        assert job is None  # the committed layout: the bare record
-        assert set(run) == {"method", "seed", "result", "eval"}
+        assert job is not None  # a checked file (re-judged on the test set)
+        assert set(run) == {"method", "seed", "result", "eval", "test"}
         res, ev = run["result"], run["eval"]
         curve = _curve(res["log"])
         assert curve and curve[-1][1] == max(e["score"] for e in res["log"] if "score" in e)
@@ -111,6 +113,8 @@ def test_the_compare_runs_are_ladder_runs_whose_curve_is_their_logs_best_so_far(
         assert twin["curve"] == curve, path.name  # it ends at the best the tuner recorded
         assert twin["episode_return"] == ev["episode_return"], path.name
         assert twin["trials_spent"] == res["trials_spent"], path.name
+        if "mean" in twin["test"]:  # the same answer, the same verdict
+            assert twin["test"] == run["test"], path.name
 
 
 def test_the_headroom_pieces_are_job_files_too():
@@ -126,9 +130,13 @@ def test_the_documented_example_runs(monkeypatch):
     with contextlib.redirect_stdout(out):
         exec(compile(code, "docs/archive.md", "exec"), {})
     lines = out.getvalue().splitlines()
-    assert lines[0].startswith("325 optuna-tpe 20000 4 [")
+    runs = agents.load_runs(RESULTS / "ladder_digital")
+    best = max((r for r in runs if "mean" in r["test"]), key=lambda r: r["test"]["mean"])
+    assert lines[0] == (f"325 {best['method']} {best['budget']} {best['seed']} "
+                        f"{best['gains']}")  # fmt: skip
     # the best constant run scores below 1: the best known policy is a switch rule
-    assert round(float(lines[1]), 2) == 0.83
+    score = agents.normalized_score("TT3000DigitalILC-v0", best["test"]["mean"])
+    assert lines[1] == f"{score:.2f}" and score < 1
 
 
 def _checked_copy(tmp_path: Path, n: int = 3) -> Path:

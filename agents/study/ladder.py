@@ -292,8 +292,11 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
     smallest ladder budget at which a seed's run is at target, and the smallest at which
     half the seeds are). A record without a verdict (an RL row whose policy is gone) is
     counted in ``unjudged`` and in no aggregate."""
-    best, source = best_known(records, cfg.env_kwargs)
-    target = best - cfg.margin
+    try:
+        best, source = best_known(records, cfg.env_kwargs)
+        target = best - cfg.margin
+    except ValueError as exc:  # nothing judged (every run an RL row whose policy is gone)
+        best, source, target = None, str(exc), None
     budgets = sorted(cfg.budgets)
     per: dict[str, dict[str, Any]] = {}
     ttt: dict[str, dict[str, Any]] = {}
@@ -313,7 +316,7 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
             per[m][str(b)] = {
                 "n_seeds": len(rs), "IQM": agg["IQM"], "mean": agg["mean"],
                 "trials_spent": [int(r["trials_spent"]) for r in rs],
-                "at_target": float(np.mean(ret >= target)),
+                "at_target": None if target is None else float(np.mean(ret >= target)),
             }  # fmt: skip
         # the seeds that ran at every budget up to the method's largest one
         top = cfg.budgets_of(m)[-1]
@@ -321,11 +324,11 @@ def summarize(records: list[dict[str, Any]], cfg: LadderConfig, *, reps: int = 2
                         if r["budget"] == top and test_mean(r) is not None})  # fmt: skip
         firsts = [next((int(r["budget"]) for r in sorted(mine, key=lambda r: r["budget"])
                         if r["seed"] == sd and (v := test_mean(r)) is not None and v >= target),
-                       None) for sd in seeds]  # fmt: skip
+                       None) for sd in seeds] if target is not None else []  # fmt: skip
         reached = [f for f in firsts if f is not None]
         med = float(np.median(reached)) if len(reached) * 2 > len(firsts) else None
-        aware = next((b for b in budgets if per[m].get(str(b), {}).get("at_target", 0) >= 0.5),
-                     None)  # fmt: skip
+        aware = next((b for b in budgets if (per[m].get(str(b), {}).get("at_target") or 0)
+                      >= 0.5), None)  # fmt: skip
         ttt[m] = {"median_budget": med, "reached": len(reached), "n_seeds": len(firsts),
                   "per_seed": firsts, "largest_budget": top,
                   "budget_aware": aware}  # fmt: skip
@@ -386,13 +389,18 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
         lines += [f"**Partial: {s['n_jobs'] - len(s['missing_jobs'])} of {s['n_jobs']} runs "
                   "finished** (the ladder is resumable: rerun its command to finish it). "
                   f"Missing: {', '.join(s['missing_jobs'])}.", ""]  # fmt: skip
-    lines += [
-        f"Best known test-set mean return {s['best_known']:.3f} ({s['best_known_source']}); "
-        f"target = best known - {s['margin']} = {s['target']:.3f}. Each run's final answer "
-        "is judged by the referee on the task's test set (its mean return over the test "
-        "episodes, every run on the same seeds); IQM and mean over seeds of those means "
-        "with 95 % stratified bootstrap intervals.",
-    ]
+    if s["best_known"] is None:
+        lines += ["No run could be judged on the test set, so there is no table "
+                  f"({s['best_known_source']})."]  # fmt: skip
+    else:
+        lines += [
+            f"Best known test-set mean return {s['best_known']:.3f} "
+            f"({s['best_known_source']}); target = best known - {s['margin']} = "
+            f"{s['target']:.3f}. Each run's final answer is judged by the referee on the "
+            "task's test set (its mean return over the test episodes, every run on the same "
+            "seeds); IQM and mean over seeds of those means with 95 % stratified bootstrap "
+            "intervals.",
+        ]
     if s.get("unjudged"):
         lines += ["", "Not judged (their trained policy is not kept, so the referee cannot "
                   "play it on the test set): " + ", ".join(
@@ -459,7 +467,8 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
         prof, lo, hi = stats.performance_profile(ret, taus, reps=500)
         ax2.plot(taus, prof, color=line.get_color(), lw=1.3, label=m)
         ax2.fill_between(taus, lo, hi, color=line.get_color(), alpha=0.15)
-    ax.axhline(s["target"], color="k", ls="--", lw=0.8, label="target")
+    if s["target"] is not None:
+        ax.axhline(s["target"], color="k", ls="--", lw=0.8, label="target")
     ax.set_xlabel("trial budget of the run (log)")
     ax.set_ylabel("test-set mean return of the answer\n(IQM over seeds, 95 % CI)")
     ax.grid(True, which="both", alpha=0.3)

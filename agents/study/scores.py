@@ -4,11 +4,13 @@
 committed in ``agents/study/scores.json`` (its ``version``, and for each number where it
 comes from; ``experiments/normalized_score_refs.py`` rewrites it). The centre is action 0
 of the env's action box, the gains an untrained Gaussian policy plays on average; the best
-is the best return any committed study run reached. A score above 1 beats the best known
-policy; one below 0 does worse than not tuning at all. A return is comparable with the
-references only when it is scored the same way (``scored_as``): the referee's episode at
-eval seed 0 (``ladder``, ``compare``) on the nominal tasks, the mean over the held-out
-draws and evaluation seeds of ``headroom`` on the robot family.
+is the best test-set mean among the committed answers, so it scores 1 on its own mean.
+Both are means over the task's test set (:func:`agents.tuners.evaluate.judge`), each
+with its standard error (``centre_se``, ``best_se``). A score above 1 beats the best
+known policy; one below 0 does worse than not tuning at all. A return is comparable with
+the references only when it is judged the same way (``scored_as``): the test-set mean
+(``ladder``, ``compare``, ``sequential``) on the nominal tasks, the mean over the
+held-out draws and evaluation seeds of ``headroom`` on the robot family.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Any
 __all__ = ["SCORES_VERSION", "normalized_score", "references", "task_key"]
 
 #: the version of the reference returns this code was written for
-SCORES_VERSION = 2
+SCORES_VERSION = 3
 #: the robot family's task key (its references are the headroom study's)
 FAMILY = "TT3000DigitalILC-v0/robot_family"
 

@@ -101,6 +101,12 @@ TASKS = tuple(BEST_CONSTANTS)
 JUDGED_ON = "test set (ilc_gym.envs.splits); robot family: held-out draws 0-15 x seeds 9000-9002"
 FITS = ("cmaes-constant", "cmaes-schedule", "cmaes-switch")
 RL_ALGOS = ("ppo", "sac", "td3")
+#: a line under a task's heading
+NOTES = {
+    "v0": "The fits start at the warm start and answer it. A multi-start search over "
+    "the whole range of the switch trial finds better policies of this task: "
+    "`experiments/results/v0_recheck.md`."
+}
 EVAL_SEED = 9_000  # the robot family's evaluation seeds per held-out draw start here
 #: the robot family's held-out draws and evaluation seeds per draw (``ilc-gym headroom``)
 FAMILY_DRAWS, FAMILY_EVAL_SEEDS = 16, 3
@@ -314,13 +320,15 @@ def render(results: dict[str, Any], summary: dict[str, Any], cfg: SequentialConf
              "family": f"robot family ({FAMILY_DRAWS} held-out draws x {FAMILY_EVAL_SEEDS} "
                        "seeds)"}  # fmt: skip
     lines = ["# Sequential tuning against the best constant gains", "",
-             "Held-out returns; `score` is the normalized score of the mean (0: the centre "
+             "Returns on episodes no fit has seen (the digital task and TT3000ILC-v0: their "
+             "test sets; the robot family: its held-out draws); `score` is the normalized "
+             "score of the mean (0: the centre "
              "of the action box, 1: the best known policy, `agents/study/scores.json`); "
              "`paired diff` is the mean difference from the best constants on the same "
              "episodes, with its standard error and z; `vs sequential` the same against "
              "the better of the schedule and the switch rule.", ""]  # fmt: skip
     for task, table in summary.items():
-        lines += [f"## {names[task]}", "",
+        lines += [f"## {names[task]}", "", *([NOTES[task], ""] if task in NOTES else []),
                   "| policy | mean | IQM [95 % CI] | score | paired diff ± SE | z "
                   "| vs sequential ± SE | fit trials |",
                   "|---|---|---|---|---|---|---|---|"]  # fmt: skip
