@@ -34,7 +34,7 @@ def _ladder(folder: str) -> tuple[list[dict], dict, ladder.LadderConfig]:
 @pytest.mark.parametrize("folder", ["ladder_digital", "ladder_v0"])
 def test_each_ladder_summary_is_that_of_its_jobs_test_verdicts(folder):
     records, committed, cfg = _ladder(folder)
-    fresh = ladder.summarize(records, cfg)
+    fresh = json.loads(json.dumps(ladder.summarize(records, cfg)))  # as the file holds it
     assert fresh["judged_on"] == committed["judged_on"] == "test"
     assert fresh["best_known"] == committed["best_known"]
     assert fresh["per_budget"] == committed["per_budget"]
@@ -59,3 +59,22 @@ def test_the_sequential_pairings_recompute_from_their_test_returns():
             assert s["diff"] == pytest.approx(diff, abs=1e-12)
             assert s["diff_se"] == pytest.approx(se, abs=1e-12)
             assert s["mean"] == pytest.approx(np.mean(row["returns"]), abs=1e-12)
+
+
+def test_the_best_constants_claims_recompute_from_their_test_returns():
+    doc = " ".join((ROOT / "docs" / "study.md").read_text().split())
+    b = json.loads((RESULTS / "best_constants.json").read_text())
+    t, old = b["test"], b["seed0_winner"]["test"]
+    diff, se = _paired(t["returns"], old["returns"])
+    assert diff == pytest.approx(b["paired_vs_seed0_winner"]["diff"], abs=1e-12)
+    assert se == pytest.approx(b["paired_vs_seed0_winner"]["se"], abs=1e-12)
+    assert f"{t['mean']:.2f} ± {t['se']:.2f} on the test set" in doc
+    assert f"return {old['mean']:.2f} on the test set, {diff:.2f} ± {se:.2f} less" in doc
+    assert f"among the {len(b['candidates'])} distinct constant answers" in doc
+    # the validation set chose them: the best validation mean of every candidate
+    val = [c["validation_mean"] for c in b["candidates"]]
+    assert b["selected"]["validation"]["mean"] == max(val)
+    r = json.loads((RESULTS / "seed0_vs_test.json").read_text())["ladder_digital"]
+    w = r["seed0_winner"]
+    assert f"Kendall's tau {r['tau_close']:.2f}" in doc
+    assert f"ranks {w['test_rank']}th of {r['close_answers']}" in doc

@@ -128,29 +128,30 @@ def test_every_relative_link_resolves(link):
 # Each headline number of the README, and where the committed results hold it: a part of
 # STUDY.md (the study's generated index) or a results file.
 CLAIMS = [
-    ("CMA-ES returns -11.0 [-11.4, -10.9]", "ladder-digital",
-     r"\| optuna-cmaes \|.*\| -11\.0 \[-11\.4, -10\.9\] \|[^|]*\| 5400 \(5/5 seeds\)"),
-    ("TPE -11.5 [-13.2, -10.8]", "ladder-digital",
-     r"\| optuna-tpe \|.*\| -11\.5 \[-13\.2, -10\.8\] \|"),
-    ("PPO's barely trained policy plays it (-13.4)", "ladder-digital",
-     r"\| ppo \| -13\.4 \[[^]]*\] \|[^|]*\| -13\.4 \["),
-    ("(-107.0 at 20,000 trials)", "ladder-digital",
-     r"\| ppo \|.*\| -107\.0 \[[^]]*\] \|[^|]*\| > 20000"),
-    ("every gain about 100:\n  -14.0", "digital/sensitivity.md",
-     r"\| centre \(action 0\) \| 99\.9, 99\.9, 99\.9, 99\.9 \| -13\.96 "),
-    ("returns -12.9 from 5,000 trials on in every seed", "ladder-v0",
+    ("CMA-ES returns -11.2 [-11.4, -11.1]", "ladder-digital",
+     r"\| optuna-cmaes \|.*\| -11\.2 \[-11\.4, -11\.1\] \|[^|]*\| 20000 \(4/5 seeds\)"),
+    ("TPE -11.5 [-13.9, -11.3] in 2/5", "ladder-digital",
+     r"\| optuna-tpe \|.*\| -11\.5 \[-13\.9, -11\.3\] \|[^|]*\| > 20000 \(2/5\)"),
+    ("every gain about 100:\n  -13.33 ± 0.44", "normalized_score_refs.md",
+     r"^\| `TT3000DigitalILC-v0` \| -13\.335 ± 0\.444 \|"),
+    ("plays about it (-13.7)", "compare_digital_quick/table.md", r"^\| ppo \|.*\| -13\.73 ± "),
+    ("grid -25.5, CMA-ES -26.8", "ladder-digital",
+     r"^\| grid \| [^|]*\| [^|]*\| -25\.5 \[(?s:.*)^\| optuna-cmaes \| [^|]*\| [^|]*\| -26\.8 \["),
+    ("(-106.3 at 20,000 trials", "compare_digital/table.md", r"^\| ppo \|.*\| -106\.3 ± "),
+    ("among the 81 constant answers", "best_constants.md", r"^81 distinct constant answers"),
+    ("gains\n  +0.70 ± 0.06", "sequential/sequential.md",
+     r"^\| cmaes-switch \| -10\.429 \|.*\| \+0\.701 ± 0\.064 \| 11\.0 \|"),
+    ("a two-phase schedule +0.16 ± 0.06", "sequential/sequential.md",
+     r"^\| cmaes-schedule \| .*\| \+0\.158 ± 0\.060 \|"),
+    ("-0.13 ± 0.05", "sequential/sequential.md", r"^\| cmaes-constant \| .*\| -0\.129 ± 0\.048 \|"),
+    ("returns -12.9\n  from 5,000 trials on in every seed", "ladder-v0",
      r"\| heuristic \|(?:[^|]*\|){4} -12\.9 \[-12\.9, -12\.9\] \|[^|]*"
      r"\| -12\.9 \[-12\.9, -12\.9\] \|"),
-    ("The best tuner run (CMA-ES, 20,000 trials) returns -12.5", "ladder-v0",
-     r"Best known return -12\.5\d \(optuna-cmaes budget 20000 seed 3\)"),
-    ("gains +0.82 ± 0.07 over the\n  best constant gains", "sequential/sequential.md",
-     r"^\| cmaes-switch \| -10\.457 \|.*\| \+0\.822 ± 0\.074 \| 11\.1 \|"),
-    ("a two-phase schedule +0.46 ± 0.17", "sequential/sequential.md",
-     r"^\| cmaes-schedule \| .*\| \+0\.464 ± 0\.169 \|"),
-    ("constant gains +0.09 ± 0.14", "sequential/sequential.md",
-     r"^\| cmaes-constant \| .*\| \+0\.085 ± 0\.140 \|"),
-    ("(19.98, 20, 20, 19.08) returns -12.4", "v0_optimum.md",
-     r"^\| refined \| 19\.978\d \| 20\.0000 \| 20\.0000 \| 19\.07\d\d \| -12\.39\d\d "),
+    ("(19.45, 20, 20, 19.29),\n  return -12.37", "v0_recheck.md",
+     r"^\| best constants \| \(19\.4517, 20\.0000, 20\.0000, 19\.2868\) \| -12\.3732 \|"),
+    ("then (20, 20, 20, 14.35), return -11.87", "v0_recheck.md",
+     r"^\| best two-phase schedule \| .* then \(20\.0000, 20\.0000, 20\.0000, 14\.3489\) "
+     r"\| -11\.8701 \|"),
 ]  # fmt: skip
 
 
@@ -169,12 +170,12 @@ def test_each_headline_number_is_in_a_committed_result(quoted, where, pattern):
     assert re.search(pattern, _source(where), flags=re.M), (where, pattern)
 
 
-def test_only_cmaes_and_tpe_reach_the_target_on_the_benchmark():
-    assert "no other method reaches the target" in TEXT
+def test_only_cmaes_and_tpe_come_within_a_unit_of_the_best_known_policy():
+    assert "no other method gets\n  there" in TEXT
     rows = [r.split("|") for r in _source("ladder-digital").splitlines() if r.startswith("| ")]
-    at_target = {r[1].strip() for r in rows[1:] if not r[-3].strip().startswith(">")}
-    assert rows[0][-3].strip().startswith("trials to target")
-    assert at_target == {"optuna-tpe", "optuna-cmaes"}
+    assert rows[0][-3].strip().startswith("budget to target")
+    reached = {r[1].strip(): int(re.search(r"\((\d+)/", r[-3]).group(1)) for r in rows[2:]}
+    assert {m for m, k in reached.items() if k > 0} == {"optuna-tpe", "optuna-cmaes"}
 
 
 def test_the_figure_is_committed_and_made_from_the_ladders():
@@ -187,8 +188,8 @@ def test_the_figure_is_committed_and_made_from_the_ladders():
 def test_the_residual_rl_rows_lose_what_the_readme_says():
     """ "lose 1.7 to 25 units": every residual RL row of the committed sequential study,
     paired against the best constants on the digital task, to the rounding quoted."""
-    assert "lose 1.7\n  to 25 units" in TEXT
+    assert "lose 1.8 to\n  25.0 units" in TEXT
     doc = json.loads((RESULTS / "sequential" / "sequential.json").read_text())
     diffs = [v["diff"] for k, v in doc["summary"]["digital"].items() if "-res " in k]
     assert len(diffs) == 6 and all(d < 0 for d in diffs)
-    assert round(-max(diffs), 1) == 1.7 and round(-min(diffs)) == 25
+    assert round(-max(diffs), 1) == 1.8 and round(-min(diffs), 1) == 25.0

@@ -22,7 +22,7 @@ def _pm(row: dict, prefix: str = "") -> str:
 @pytest.mark.parametrize(
     ("task", "row", "quoted"),
     [("digital", "cmaes-switch", "beats the best constants by {}"),
-     ("digital", "cmaes-schedule", "gains {} (z 2.7)"),
+     ("digital", "cmaes-schedule", "gains {} (z 2.6)"),
      ("digital", "cmaes-constant", "finds nothing better ({})"),
      ("family", "cmaes-switch", "is {} against the robust gains"),
      ("family", "cmaes-schedule", "the schedule {}, constant"),
@@ -40,10 +40,13 @@ def test_the_rule_against_the_schedule_and_the_rl_returns():
     for algo in ("PPO", "SAC", "TD3"):
         a, b = (means[f"{algo.lower()}-res s{s}"] for s in (0, 1))
         assert f"{algo} returns {a:.1f} and {b:.1f}" in DOC or f"{algo} {a:.1f} and {b:.1f}" in DOC
-    assert f"against {means['best-constants']:.2f} for the constants" in DOC
+    assert f"against {means['best-constants']:.2f} for the best constants" in DOC
     assert f"{means['cmaes-switch']:.2f} for the switch rule" in DOC
     assert f"its IQM, {S['digital']['cmaes-switch']['iqm'][0]:.2f}" in DOC
     v0 = {k: v["mean"] for k, v in S["v0"].items()}
-    assert len(set(v0.values())) == 1 and f"at {v0['best-constants']:.3f}" in DOC
+    fits = {v0[m] for m in ("cmaes-constant", "cmaes-schedule", "cmaes-switch")}
+    (fit,) = fits  # all three answer their warm start
+    assert f"at {fit:.3f}, {v0['best-constants'] - fit:.3f} below the best constants" in DOC
+    assert S["digital"]["best-constants"]["n"] == 128  # the test set
     fam = DATA["results"]["family"]["cmaes-switch"]["policy"]
     assert fam["kind"] == "switch_rule" and np.all(np.array(fam["low"])[[0, 2]] > fam["high"][0])
