@@ -147,7 +147,7 @@ def _checked_copy(tmp_path: Path, n: int = 3) -> Path:
     shutil.copy(src / "command.json", out / "command.json")
     store = JobStore(out / "jobs", describe=lambda key: {"key": key})
     for path in sorted((src / "jobs").glob("grid__b1000__s*.json"))[:n]:
-        store.save(path.stem, json.loads(path.read_text()))
+        store.save(path.stem, read_job_file(path)[0])
     return out
 
 
@@ -159,7 +159,7 @@ def test_load_runs_and_the_leaderboard_read_checked_job_files(tmp_path):
     assert [r["seed"] for r in runs] == [0, 1, 2] and runs[0]["method"] == "grid"
     got, notes = leaderboard.collect([folder])
     assert not notes and [r["seed"] for r in got] == [0, 1, 2]
-    assert got[0]["return"] == runs[0]["episode_return"]
+    assert got[0]["return"] == runs[0]["test"]["mean"]  # the test-set verdict, not seed 0
 
 
 def test_a_damaged_or_off_schema_run_is_refused_naming_the_file(tmp_path):
@@ -170,7 +170,7 @@ def test_a_damaged_or_off_schema_run_is_refused_naming_the_file(tmp_path):
     path.write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=r"grid__b1000__s1\.json fails its checksum"):
         agents.load_runs(folder)
-    bare = json.loads((RESULTS / "ladder_digital" / "jobs" / "grid__b1000__s1.json").read_text())
+    bare = read_job_file(RESULTS / "ladder_digital" / "jobs" / "grid__b1000__s1.json")[0]
     del bare["curve"]
     path.write_text(json.dumps(bare))
     with pytest.raises(ValueError, match=r"grid__b1000__s1\.json: run has no field 'curve'"):

@@ -15,7 +15,7 @@ import pytest
 import ilc_gym
 from agents.study import archive, leaderboard
 from agents.tuners.budget import BudgetedEnv
-from agents.tuners.evaluate import evaluate
+from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import run_tuner
 from agents.tuners.plugins import BudgetSpent, Task
 from ilc_gym.envs import splits
@@ -261,6 +261,7 @@ def _record(res, env_kwargs: dict) -> dict:
         "gains": np.asarray(ev["gains"], dtype=float).tolist(), "curve": curve,
         **({"stopped": True} if res.extra.get("stopped") else {}),
         **({"unrefereed_trials": n} if (n := res.extra.get("unrefereed_trials", 0)) else {}),
+        "test": judge(res, env_kwargs),
     }  # fmt: skip
 
 
@@ -305,4 +306,4 @@ def test_the_leaderboard_drops_an_unrefereed_run_and_marks_a_stopped_one(tmp_pat
     md = (out / "leaderboard.md").read_text()
     assert "| cheat |" not in md and "| honest |" in md and "| overspender |" in md
     assert "Note: " in md and "cheat at budget 80, seed 1 dropped" in md
-    assert json.loads((out / "leaderboard.json").read_text())["run_schema_version"] == 2
+    assert json.loads((out / "leaderboard.json").read_text())["run_schema_version"] == 3

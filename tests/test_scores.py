@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agents.study import scores
-from agents.tuners.evaluate import evaluate
+from agents.tuners.evaluate import judge
 from agents.tuners.protocol import EnvConfig, task_constants
 
 
@@ -19,11 +19,23 @@ def test_the_references_score_zero_and_one_on_every_task():
         assert scores.normalized_score(task, ref["best"]) == pytest.approx(1.0, abs=1e-12)
 
 
-def test_the_committed_centre_is_the_envs_return_at_the_centre_of_the_box():
+def test_the_committed_centre_is_the_test_set_mean_at_the_centre_of_the_box():
     env = {"env_id": "TT3000DigitalILC-v0"}
     space, _, _ = task_constants(EnvConfig.from_env_kwargs(env))
-    ret = evaluate(space.to_gains(np.zeros(4)), env, eval_seed=0)["episode_return"]
-    assert ret == pytest.approx(scores.references()["TT3000DigitalILC-v0"]["centre"], abs=1e-9)
+    v = judge(space.to_gains(np.zeros(4)), env)
+    ref = scores.references()["TT3000DigitalILC-v0"]
+    assert v["n"] == 128
+    assert v["mean"] == ref["centre"] and v["se"] == ref["centre_se"]  # the same bits
+
+
+def test_the_best_known_policy_scores_1_on_its_own_test_set_mean():
+    import json
+    from pathlib import Path
+
+    doc = json.loads((Path(__file__).resolve().parents[1] / "experiments" / "results"
+                      / "sequential" / "sequential.json").read_text())  # fmt: skip
+    switch = doc["summary"]["digital"]["cmaes-switch"]
+    assert scores.normalized_score("TT3000DigitalILC-v0", switch["mean"]) == 1.0
 
 
 def test_only_the_nominal_tasks_have_a_score():

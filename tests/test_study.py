@@ -107,6 +107,11 @@ def test_the_committed_index_scores_each_ladder_iqm_as_ladder_md_does(name, task
     assert section == _section(study.index(RESULTS), name)  # regenerated
     folder = RESULTS / study.PARTS[name].folder
     summary = json.loads((folder / "ladder.json").read_text())["summary"]
+    if not any(summary["per_budget"].values()):  # no run of the folder could be judged
+        assert "No run could be judged on the test set" in section
+        assert "No run could be judged on the test set" in (folder / "ladder.md").read_text()
+        assert not any(summary["per_budget"].values())
+        return
     md = {}  # (method, budget) -> ladder.md's score cell
     for row in (folder / "ladder.md").read_text().splitlines():
         c = _cells(row)

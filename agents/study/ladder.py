@@ -389,9 +389,9 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
         lines += [f"**Partial: {s['n_jobs'] - len(s['missing_jobs'])} of {s['n_jobs']} runs "
                   "finished** (the ladder is resumable: rerun its command to finish it). "
                   f"Missing: {', '.join(s['missing_jobs'])}.", ""]  # fmt: skip
-    if s["best_known"] is None:
-        lines += ["No run could be judged on the test set, so there is no table "
-                  f"({s['best_known_source']})."]  # fmt: skip
+    if s["best_known"] is None or not any(s["per_budget"].values()):
+        lines += ["No run could be judged on the test set, so there is no table (the "
+                  "trained policies are not kept)."]  # fmt: skip
     else:
         lines += [
             f"Best known test-set mean return {s['best_known']:.3f} "
@@ -405,35 +405,36 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
         lines += ["", "Not judged (their trained policy is not kept, so the referee cannot "
                   "play it on the test set): " + ", ".join(
                       f"{m} ({n} runs)" for m, n in s["unjudged"].items()) + "."]  # fmt: skip
-    scored = s.get("score_task") is not None
-    if scored:
-        lines += ["", score_note(s["score_task"], s["scores_version"])]
-    lines += [
-        "",
-        "| method | budget | seeds | IQM [95 % CI] | mean [95 % CI] | trials spent | at target |"
-        + (" score [95 % CI] |" if scored else ""),
-        "|---|---|---|---|---|---|---|" + ("---|" if scored else ""),
-    ]
-    for m, per in s["per_budget"].items():
-        for b, p in per.items():
-            sp = p["trials_spent"]
-            spent = str(sp[0]) if min(sp) == max(sp) else f"{min(sp)}-{max(sp)}"
-            score = f" {score_cell(p['score_IQM'])} |" if "score_IQM" in p else ""
-            lines.append(f"| {m} | {b} | {p['n_seeds']} | {_ci(p['IQM'])} | {_ci(p['mean'])} "
-                         f"| {spent} | {p['at_target']:.2f} |{score}")  # fmt: skip
-    lines += ["", "Trials to target, on test-set values: per seed, the smallest ladder budget "
-              "whose run's final answer is at target (median over the seeds that reach it, "
-              "given when more than half do); budget-aware: the smallest budget at which at "
-              "least half the seeds' runs are at target.", "",
-              "| method | largest budget | median budget to target | seeds reaching it "
-              "| budget-aware |", "|---|---|---|---|---|"]  # fmt: skip
-    for m, t in s["trials_to_target"].items():
-        if not t["n_seeds"]:
-            continue
-        top = t["largest_budget"]
-        med = f"{t['median_budget']:.0f}" if t["median_budget"] is not None else f"> {top}"
-        aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
-        lines.append(f"| {m} | {top} | {med} | {t['reached']}/{t['n_seeds']} | {aware} |")
+    if any(s["per_budget"].values()) and s["best_known"] is not None:
+        scored = s.get("score_task") is not None
+        if scored:
+            lines += ["", score_note(s["score_task"], s["scores_version"])]
+        lines += [
+            "",
+            "| method | budget | seeds | IQM [95 % CI] | mean [95 % CI] | trials spent "
+            "| at target |" + (" score [95 % CI] |" if scored else ""),
+            "|---|---|---|---|---|---|---|" + ("---|" if scored else ""),
+        ]
+        for m, per in s["per_budget"].items():
+            for b, p in per.items():
+                sp = p["trials_spent"]
+                spent = str(sp[0]) if min(sp) == max(sp) else f"{min(sp)}-{max(sp)}"
+                score = f" {score_cell(p['score_IQM'])} |" if "score_IQM" in p else ""
+                lines.append(f"| {m} | {b} | {p['n_seeds']} | {_ci(p['IQM'])} | {_ci(p['mean'])} "
+                             f"| {spent} | {p['at_target']:.2f} |{score}")  # fmt: skip
+        lines += ["", "Trials to target, on test-set values: per seed, the smallest ladder budget "
+                  "whose run's final answer is at target (median over the seeds that reach it, "
+                  "given when more than half do); budget-aware: the smallest budget at which at "
+                  "least half the seeds' runs are at target.", "",
+                  "| method | largest budget | median budget to target | seeds reaching it "
+                  "| budget-aware |", "|---|---|---|---|---|"]  # fmt: skip
+        for m, t in s["trials_to_target"].items():
+            if not t["n_seeds"]:
+                continue
+            top = t["largest_budget"]
+            med = f"{t['median_budget']:.0f}" if t["median_budget"] is not None else f"> {top}"
+            aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
+            lines.append(f"| {m} | {top} | {med} | {t['reached']}/{t['n_seeds']} | {aware} |")
     text = "\n".join(lines) + "\n"
     (out / "ladder.md").write_text(text)
     _plot(records, s, cfg, out)

@@ -278,10 +278,9 @@ def _ladder_section(name: str, folder: Path) -> list[str]:
     s = d["summary"]
     budgets = [str(b) for b in s["budgets"]]
     task = _ladder_task(folder, s)
-    if s["best_known"] is None:
-        return [f"No run could be judged on the test set ({s['best_known_source']}): the "
-                "trained policies are not kept.", "", f"![{name}]({folder.name}/ladder.png)",
-                ""]  # fmt: skip
+    if s["best_known"] is None or not any(s["per_budget"].values()):
+        return ["No run could be judged on the test set: the trained policies are not "
+                "kept.", "", f"![{name}]({folder.name}/ladder.png)", ""]  # fmt: skip
     lines = [
         f"Best known test-set mean return {s['best_known']:.2f} ({s['best_known_source']}); "
         f"target {s['target']:.2f} (best known - {s['margin']}). Each run's final answer "
