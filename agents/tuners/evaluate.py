@@ -226,7 +226,8 @@ def judge(
     else its gains or schedule), gains (4,), a schedule (horizon, 4), a gain policy or
     its dict (closed loop), or an SB3 predictor (closed loop, deterministic). Every
     answer meets the same seeds (common random numbers), so two verdicts on the same
-    task pair seed by seed. Returns :func:`verdict` of the episode returns.
+    task pair seed by seed. Returns the verdict of the episode returns: ``split``, ``n``,
+    ``mean``, ``se``, ``iqm``, ``diverged`` and the per-seed ``returns``.
     """
     kw = {k: v for k, v in dict(env_kwargs or {}).items() if k != "action_mode"}
     seeds = split_seeds(kw, split, n)

@@ -35,7 +35,7 @@ __all__ = [
 
 #: the first held-out seed: every training seed (each a uint32) is below it
 HELD_OUT_START = 2**32
-#: offset of the validation block from :data:`HELD_OUT_START` (test seeds come first)
+#: offset of the validation block from ``HELD_OUT_START`` (test seeds come first)
 _VALIDATION_OFFSET = 2**20
 #: test episodes of a noisy task: the standard error of a mean return at the best
 #: constants is about 0.4 return units, of a paired difference about 0.05
@@ -45,14 +45,14 @@ N_VALIDATION = 64
 
 
 def test_seeds(deterministic: bool = False, n: int | None = None) -> list[int]:
-    """The test set's reset seeds: :data:`N_TEST` of them, one for a ``deterministic``
+    """The test set's reset seeds: ``N_TEST`` (128) of them, one for a ``deterministic``
     task (``n`` overrides the size: the first ``n`` of the same sequence)."""
     size = (1 if deterministic else N_TEST) if n is None else _size(n)
     return [HELD_OUT_START + i for i in range(size)]
 
 
 def validation_seeds(deterministic: bool = False, n: int | None = None) -> list[int]:
-    """The validation set's reset seeds: :data:`N_VALIDATION` of them, one for a
+    """The validation set's reset seeds: ``N_VALIDATION`` (64) of them, one for a
     ``deterministic`` task (``n`` overrides the size)."""
     size = (1 if deterministic else N_VALIDATION) if n is None else _size(n)
     return [HELD_OUT_START + _VALIDATION_OFFSET + i for i in range(size)]
@@ -65,5 +65,5 @@ def _size(n: object) -> int:
 
 
 def is_held_out(seed: int) -> bool:
-    """True for a validation or test seed (any seed from :data:`HELD_OUT_START` on)."""
+    """True for a validation or test seed (any seed from ``HELD_OUT_START`` on)."""
     return int(seed) >= HELD_OUT_START
