@@ -22,7 +22,7 @@ _spec = importlib.util.spec_from_file_location(
 render_tables = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(render_tables)
 
-FOLDER = "rl_tuned_digital"  # the smallest ladder folder with a normalized-score column
+FOLDER = "ladder_v0"  # a ladder folder with a normalized-score column (deterministic: fast)
 HEADROOM = "headroom_digital"
 
 
