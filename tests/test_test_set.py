@@ -73,11 +73,26 @@ def test_judge_gives_each_test_seeds_episode_bit_for_bit(answer):
 
 
 def test_every_answer_meets_the_same_test_seeds():
+    from agents.tuners import evaluate as ev
+
     a = judge(BEST, DIGITAL, n=4)
     b = judge(np.array(BEST) * 0.5, DIGITAL, n=4)
+    ev._VERDICTS.clear()  # simulate again, not from the memo
     again = judge(BEST, DIGITAL, n=4)
     assert a == again  # the same seeds, the same bits
     assert a["returns"] != b["returns"]
+
+
+def test_a_remembered_verdict_is_the_same_and_cannot_be_edited_through_a_copy():
+    from agents.tuners import evaluate as ev
+
+    ev._VERDICTS.clear()
+    first = judge(list(BEST), DIGITAL, n=2)
+    first["returns"][0] = 0.0  # the caller's copy
+    second = judge(np.array(BEST), DIGITAL, n=2)  # the same gains as an array: remembered
+    assert len(ev._VERDICTS) == 1 and second["returns"][0] != 0.0
+    ev._VERDICTS.clear()
+    assert judge(tuple(BEST), DIGITAL, n=2) == second
 
 
 def _rescore_module():

@@ -22,6 +22,7 @@ charged to any tuner's budget.
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -230,10 +231,50 @@ def judge(
     ``mean``, ``se``, ``iqm``, ``diverged`` and the per-seed ``returns``.
     """
     kw = {k: v for k, v in dict(env_kwargs or {}).items() if k != "action_mode"}
-    seeds = split_seeds(kw, split, n)
     obj = answer
     if isinstance(obj, TuningResult):
         obj = obj.gains if obj.policy is None else obj.policy
+    key = _memo_key(kw, obj, split, n)
+    if key is not None and key in _VERDICTS:  # the same answer on the same seeds: same bits
+        return copy.deepcopy(_VERDICTS[key])
+    v = _judge(obj, kw, env_kwargs, split, n)
+    if key is not None:
+        if len(_VERDICTS) >= _MEMO_SIZE:
+            _VERDICTS.pop(next(iter(_VERDICTS)))
+        _VERDICTS[key] = copy.deepcopy(v)
+    return v
+
+
+#: verdicts of answers already judged in this process (the oldest dropped first): a
+#: heuristic's or a grid's runs answer the same gains at every seed
+_VERDICTS: dict[str, dict[str, Any]] = {}
+_MEMO_SIZE = 256
+
+
+def _memo_key(kw: dict[str, Any], obj: Any, split: str, n: int | None) -> str | None:
+    """A key for answers that are data (gains, schedules, built-in policies), else None."""
+    import json
+
+    if isinstance(obj, GainPolicy):
+        try:
+            obj = obj.to_dict()
+        except Exception:  # a policy of the user's own that does not serialize
+            return None
+    elif isinstance(obj, (np.ndarray, list, tuple)):
+        obj = np.asarray(obj, dtype=np.float64).tolist()
+    elif not isinstance(obj, dict):
+        return None  # a predictor: its state is not data
+    try:
+        return json.dumps([kw, obj, split, n], sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError):
+        return None
+
+
+def _judge(
+    obj: Any, kw: dict[str, Any], env_kwargs: dict[str, Any] | None, split: str, n: int | None
+) -> dict[str, Any]:
+    """:func:`judge` without the memo."""
+    seeds = split_seeds(kw, split, n)
     if isinstance(obj, (GainPolicy, dict)):
         cfg = EnvConfig.from_env_kwargs({**kw, "action_mode": "absolute"})
         ep = policy_episodes(obj, cfg, seeds)
