@@ -162,3 +162,14 @@ def test_the_tuners_page_judge_example_runs_as_written(capsys):
     exec(block, {})
     line = capsys.readouterr().out.strip()
     assert re.fullmatch(r"[+-]\d+\.\d\d ± \d+\.\d\d", line), line
+
+
+def test_the_robot_familys_test_set_is_the_one_headroom_and_sequential_judge_on():
+    h = json.loads((RESULTS / "headroom_digital" / "headroom.json").read_text())
+    assert [e["heldout_index"] for e in h["evals"]] == list(range(splits.FAMILY_TEST_DRAWS))
+    assert all(e["eval_seeds"] == list(splits.FAMILY_TEST_SEEDS) for e in h["evals"])
+    from agents.study.sequential import SequentialConfig
+
+    sets = SequentialConfig().eval_sets("family")
+    assert [kw["heldout_index"] for kw, _ in sets] == list(range(splits.FAMILY_TEST_DRAWS))
+    assert all(seeds == list(splits.FAMILY_TEST_SEEDS) for _, seeds in sets)

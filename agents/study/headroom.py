@@ -57,6 +57,7 @@ from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
+from ilc_gym.envs.splits import FAMILY_TEST_DRAWS, FAMILY_TEST_SEEDS
 
 __all__ = [
     "DIGITAL_ID",
@@ -75,7 +76,8 @@ SOFT_FACTORS = (
     (0.5, 0.5, 0.5, 0.5), (0.25, 0.25, 0.25, 0.25), (0.125, 0.125, 0.125, 0.125),
     (1.0, 1.0, 0.5, 0.5), (1.0, 1.0, 0.25, 0.25), (0.5, 0.5, 1.0, 1.0),
 )  # fmt: skip
-TRAIN_SEED, RULE_SEED, ORACLE_SEED, EVAL_SEED = 7_000, 8_000, 5_000, 9_000
+TRAIN_SEED, RULE_SEED, ORACLE_SEED = 7_000, 8_000, 5_000
+EVAL_SEED = FAMILY_TEST_SEEDS[0]  # the family's test seeds (ilc_gym.envs.splits)
 TUNERS = ("heuristic", "grid", "optuna-cmaes", "optuna-tpe")
 
 
@@ -85,14 +87,16 @@ class HeadroomConfig:
 
     env_id: str = DIGITAL_ID
     """the task (``robot_family`` is set by the study)"""
-    n_heldout: int = 16
-    """held-out draws 0 .. n_heldout - 1 of the fixed set (ilc_gym.physics.family)"""
+    n_heldout: int = FAMILY_TEST_DRAWS
+    """held-out draws 0 .. n_heldout - 1 of the fixed set (ilc_gym.physics.family); the
+    default is the family's whole test set (ilc_gym.envs.splits)"""
     n_train: int = 8
     """training robots of the robust gains' objective"""
     n_rule_pool: int = 24
     """training robots probed (trial 0) to choose the saturation rule's soft gains"""
-    eval_seeds: int = 3
-    """evaluation episodes per method and draw (common seeds)"""
+    eval_seeds: int = len(FAMILY_TEST_SEEDS)
+    """evaluation episodes per method and draw (common seeds, from the family's first test
+    seed on)"""
     popsize: int = 6
     """CMA-ES population (robust and oracle searches)"""
     robust_generations: int = 8

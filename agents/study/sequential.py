@@ -55,6 +55,7 @@ from agents.tuners.policies import ConstantGains, policy_from_dict
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
+from ilc_gym.envs.splits import FAMILY_TEST_DRAWS, FAMILY_TEST_SEEDS
 
 __all__ = ["BEST_CONSTANTS", "TASKS", "WARM_START", "SequentialConfig", "main", "run_study"]
 
@@ -107,9 +108,9 @@ NOTES = {
     "the whole range of the switch trial finds better policies of this task: "
     "`experiments/results/v0_recheck.md`."
 }
-EVAL_SEED = 9_000  # the robot family's evaluation seeds per held-out draw start here
-#: the robot family's held-out draws and evaluation seeds per draw (``ilc-gym headroom``)
-FAMILY_DRAWS, FAMILY_EVAL_SEEDS = 16, 3
+#: the robot family's test set (:mod:`ilc_gym.envs.splits`): held-out draws x seeds
+EVAL_SEED = FAMILY_TEST_SEEDS[0]
+FAMILY_DRAWS, FAMILY_EVAL_SEEDS = FAMILY_TEST_DRAWS, len(FAMILY_TEST_SEEDS)
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,19 @@ from every seed a tuner can meet, by construction; the refereed task refuses the
 with their registered kwargs draw nothing at random) has one episode, so its sets
 hold one seed each. Whether a task is deterministic is the env's to say
 (``env.unwrapped.core.stochastic``: no noise, no encoder offset, no model or robot draw).
+
+The robot family (``robot_family``) keeps its instances apart by robot: tuners fit on
+the ``"train"`` split's robots, and the test set is the fixed held-out draws
+``0 .. FAMILY_TEST_DRAWS - 1`` (``robot_family="heldout"``, ``heldout_index``), each played
+at the reset seeds :data:`FAMILY_TEST_SEEDS` (``ilc-gym headroom`` and ``ilc-gym
+sequential`` judge on them).
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "FAMILY_TEST_DRAWS",
+    "FAMILY_TEST_SEEDS",
     "HELD_OUT_START",
     "N_TEST",
     "N_VALIDATION",
@@ -33,6 +41,10 @@ __all__ = [
     "validation_seeds",
 ]
 
+#: the robot family's test set: held-out draws 0 .. FAMILY_TEST_DRAWS - 1 ...
+FAMILY_TEST_DRAWS = 16
+#: ... each played at these reset seeds (the robots, not the seeds, are held out)
+FAMILY_TEST_SEEDS = (9000, 9001, 9002)
 #: the first held-out seed: every training seed (each a uint32) is below it
 HELD_OUT_START = 2**32
 #: offset of the validation block from ``HELD_OUT_START`` (test seeds come first)
