@@ -43,11 +43,12 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import NormalActionNoise
-from stable_baselines3.common.vec_env import VecMonitor
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNormalize
+from torch import nn
 
 from agents.sb3_vec import make_sb3_vec_env
 from agents.tuners.budget import count_refereed
-from agents.tuners.evaluate import rollout_policy
+from agents.tuners.evaluate import rollout_episodes, rollout_policy
 from agents.tuners.hyperparams import tuned_hyperparams_sha256
 from agents.tuners.protocol import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
 
@@ -55,8 +56,12 @@ __all__ = [
     "ACTION_MODES",
     "ALGOS",
     "DEFAULT_TORCH_THREADS",
+    "SETUPS",
     "BudgetCallback",
+    "EndIsTerminal",
+    "NormalizedPredictor",
     "RLTuner",
+    "ValidationCallback",
     "load_hyperparams",
     "load_model",
     "torch_threads",
@@ -72,29 +77,49 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
 #: as their search did.
 DEFAULT_TORCH_THREADS: dict[str, int | None] = {"ppo": 1, "sac": 1, "td3": 1}
 ACTION_MODES = ("absolute", "increment", "residual")
+#: hyperparameter sets: ``default`` (``agents/hyperparams/<algo>.yml``), ``tuned`` (what
+#: ``ilc-gym rl-search`` wrote, ``tuned/<algo>.yml``) and ``zoo`` (``zoo/<algo>.yml``: set
+#: up as rl-zoo3 sets up low-dimensional continuous control; every choice and its
+#: reason is in that file and in ``docs/study.md``)
+SETUPS = ("default", "tuned", "zoo")
+#: keys of a YAML entry that configure the training loop, not the algorithm
+_LOOP_KEYS = ("normalize", "end_is_terminal", "warmup", "init_at_base", "validate_every",
+              "validation_seeds")  # fmt: skip
 
 
 def load_hyperparams(
-    algo: str, env_id: str = ENV_ID, path: str | Path | None = None, *, tuned: bool = False
+    algo: str,
+    env_id: str = ENV_ID,
+    path: str | Path | None = None,
+    *,
+    tuned: bool = False,
+    setup: str = "default",
 ) -> dict:
     """The hyperparameters of ``algo`` for ``env_id`` from its YAML file.
 
-    ``path`` None reads the package's default file ``agents/hyperparams/<algo>.yml``,
-    or with ``tuned`` the file that ``ilc-gym rl-search`` wrote,
-    ``agents/hyperparams/tuned/<algo>.yml`` (only the env ids it was searched on).
+    ``path`` None reads the package's file of ``setup`` (:data:`SETUPS`): the default
+    ``agents/hyperparams/<algo>.yml``, ``tuned`` the file that ``ilc-gym rl-search``
+    wrote, ``agents/hyperparams/tuned/<algo>.yml`` (only the env ids it was searched
+    on), or ``zoo`` the field-practice set ``agents/hyperparams/zoo/<algo>.yml``.
+    ``tuned=True`` is ``setup="tuned"``.
     """
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
-    if path is not None and tuned:
-        raise ValueError("give either path or tuned=True, not both")
+    if setup not in SETUPS:
+        raise ValueError(f"setup must be one of {SETUPS}, got {setup!r}")
+    if tuned:
+        setup = "tuned"
+    if path is not None and setup != "default":
+        raise ValueError("give either path or a setup (tuned), not both")
     if path is None:
-        parts = ("hyperparams", "tuned", f"{algo}.yml") if tuned else ("hyperparams", f"{algo}.yml")
+        sub = () if setup == "default" else (setup,)
+        parts = ("hyperparams", *sub, f"{algo}.yml")
         text = resources.files("agents").joinpath(*parts).read_text()
     else:
         text = Path(path).read_text()
     table = yaml.safe_load(text)
     if env_id not in table:
-        which = "tuned " if tuned else ""
+        which = "" if setup == "default" else f"{setup} "
         raise ValueError(
             f"env_id {env_id!r} not in the {which}{algo} hyperparameters ({sorted(table)})"
         )
@@ -131,12 +156,181 @@ class BudgetCallback(BaseCallback):
         return self.num_timesteps + self.training_env.num_envs <= self.budget
 
 
+class EndIsTerminal(VecEnvWrapper):
+    """The budget's last trial is the episode's true end: reported as terminal, not as
+    a time-limit truncation, so the agent does not bootstrap past it.
+
+    Why: a tuner with a 40-trial budget stops at the 40th trial; nothing follows it, and
+    the observation carries the trial fraction, so the end is part of the state (the
+    time-aware case of Pardo et al., 2018, "Time limits in reinforcement learning").
+    SB3 bootstraps where ``info["TimeLimit.truncated"]`` is True; this wrapper clears it.
+    """
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_wait(self) -> tuple:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if info.get("TimeLimit.truncated"):
+                info["TimeLimit.truncated"] = False
+        return obs, rewards, dones, infos
+
+
+class NormalizedPredictor:
+    """A trained policy as a predictor of raw observations: they are normalized with the
+    ``VecNormalize`` statistics (mean, var, clip) it was trained with, then passed on.
+
+    The statistics are plain arrays (kept in JSON, never pickled): ``obs_mean``,
+    ``obs_var``, ``clip_obs`` and ``epsilon``."""
+
+    def __init__(self, policy: Any, stats: dict[str, Any] | None) -> None:
+        self.policy = policy
+        self.stats = None if stats is None else {
+            "obs_mean": np.asarray(stats["obs_mean"], dtype=np.float64),
+            "obs_var": np.asarray(stats["obs_var"], dtype=np.float64),
+            "clip_obs": float(stats["clip_obs"]), "epsilon": float(stats["epsilon"]),
+        }  # fmt: skip
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.stats is None:
+            return obs
+        s = self.stats
+        z = np.asarray(obs, dtype=np.float64) - s["obs_mean"]
+        z /= np.sqrt(s["obs_var"] + s["epsilon"])
+        return np.clip(z, -s["clip_obs"], s["clip_obs"]).astype(np.float32)
+
+    def predict(self, observation: np.ndarray, *args: Any, **kwargs: Any) -> tuple:
+        return self.policy.predict(self.normalize(observation), *args, **kwargs)
+
+
+def normalizer_stats(vec: Any) -> dict[str, Any] | None:
+    """The observation statistics of the ``VecNormalize`` in ``vec``'s wrapper chain
+    (None without one), as JSON-ready lists."""
+    while vec is not None and not isinstance(vec, VecNormalize):
+        vec = getattr(vec, "venv", None)
+    if vec is None or not vec.norm_obs:
+        return None
+    return {"obs_mean": vec.obs_rms.mean.tolist(), "obs_var": vec.obs_rms.var.tolist(),
+            "obs_count": float(vec.obs_rms.count), "clip_obs": float(vec.clip_obs),
+            "epsilon": float(vec.epsilon)}  # fmt: skip
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every`` training steps, the deterministic policy's mean return over the
+    validation episodes ``sets`` ([(EnvConfig, reset seeds)], held-out seeds that no
+    training episode meets); keeps the parameters (and normalizer statistics) of the
+    best one, for :meth:`restore_best`. Model selection on validation seeds only: the
+    test set is not touched. Every validation trial is counted (``trials``)."""
+
+    def __init__(self, every: int, sets: list[tuple[Any, list[int]]]) -> None:
+        super().__init__()
+        self.every = int(every)
+        self.sets = sets
+        self.curve: list[dict[str, Any]] = []
+        self.trials = 0
+        self.best: tuple[float, int, dict, dict | None] | None = None
+        self._next = 0
+
+    def _evaluate(self) -> None:
+        stats = normalizer_stats(self.training_env)
+        pred = NormalizedPredictor(self.model.policy, stats)
+        returns = []
+        for cfg, seeds in self.sets:
+            ep = rollout_episodes(pred, cfg, seeds)
+            returns.extend(float(x) for x in ep.returns)
+            n = sum(cfg.horizon if ep.ended_at(i) is None else ep.ended_at(i) + 1
+                    for i in range(len(seeds)))  # fmt: skip
+            count_refereed(n)
+            self.trials += n
+        mean = float(np.mean(returns))
+        step = int(self.num_timesteps)
+        self.curve.append({"train_steps": step, "validation_mean": mean})
+        if self.best is None or mean > self.best[0]:
+            state = copy.deepcopy(self.model.policy.state_dict())
+            self.best = (mean, step, state, stats)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._evaluate()
+            self._next = self.num_timesteps + self.every
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.curve or self.curve[-1]["train_steps"] != int(self.num_timesteps):
+            self._evaluate()
+
+    def restore_best(self) -> tuple[int, float, dict | None]:
+        """Load the best parameters into the model; (their training steps, validation
+        mean, normalizer statistics)."""
+        assert self.best is not None, "no validation ran"
+        mean, step, state, stats = self.best
+        self.model.policy.load_state_dict(state)
+        return step, mean, stats
+
+
+class _PolicyWarmup:
+    """SAC/TD3 whose warm-up (the first ``learning_starts`` steps, before any gradient
+    step) acts with the policy's own noisy actions, not SB3's uniform draws over the
+    whole action box: around a good base, uniform actions are random gains."""
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1):
+        return super()._sample_action(0, action_noise, n_envs)  # type: ignore[misc]
+
+
+class SACPolicyWarmup(_PolicyWarmup, SAC):
+    """SAC with the policy's own actions in its warm-up."""
+
+
+class TD3PolicyWarmup(_PolicyWarmup, TD3):
+    """TD3 with the policy's (plus action noise) actions in its warm-up."""
+
+
+def _init_at_base(model: BaseAlgorithm, algo: str) -> None:
+    """Start the policy's mean action at 0, the residual mode's base gains: the last
+    layer of the actor is scaled by 0.01 and its bias zeroed (PPO's orthogonal init
+    already does this, with gain 0.01)."""
+    if algo == "ppo":
+        return
+    layers = [m for m in model.actor.mu.modules() if isinstance(m, nn.Linear)]
+    last = layers[-1]
+    with torch.no_grad():
+        last.weight.mul_(0.01)
+        last.bias.zero_()
+    if algo == "td3":
+        model.actor_target.load_state_dict(model.actor.state_dict())
+
+
+def _validation_sets(cfg: EnvConfig, loop: dict[str, Any]) -> list[tuple[EnvConfig, list[int]]]:
+    """The validation episodes of the task of ``cfg`` ([(EnvConfig, seeds)]), if the loop
+    asks for validation (``validate_every``): the task's validation seeds
+    (:func:`ilc_gym.validation_seeds`, ``validation_seeds`` of them); on the robot
+    family (``robot_family="train"``), the held-out draws of its validation set, one
+    validation seed each (:data:`ilc_gym.envs.splits.FAMILY_VALIDATION_DRAWS`)."""
+    if not loop.get("validate_every"):
+        return []
+    from ilc_gym.envs import splits
+
+    n = loop.get("validation_seeds")
+    kw = {**cfg.env_kwargs, "env_id": cfg.env_id}
+    if kw.get("robot_family") == "train":
+        seeds = splits.validation_seeds(False, 1)
+        return [(EnvConfig.from_env_kwargs({**kw, "robot_family": "heldout", "heldout_index": i}),
+                 seeds) for i in splits.FAMILY_VALIDATION_DRAWS]  # fmt: skip
+    task = {k: v for k, v in kw.items() if k not in ("action_mode", "base_gains",
+                                                      "residual_decades")}  # fmt: skip
+    from agents.tuners.evaluate import split_seeds
+
+    return [(EnvConfig.from_env_kwargs(kw), split_seeds(task, "validation", n))]
+
+
 def _build_kwargs(algo: str, hp: dict, n_timesteps: int, n_envs: int) -> dict:
     """Algorithm kwargs from the YAML entry, shrunk to fit ``n_timesteps``."""
     kw = dict(hp)
     noise_type = kw.pop("noise_type", None)
     noise_std = float(kw.pop("noise_std", 0.1))
-    kw.pop("normalize", None)
+    for key in _LOOP_KEYS:  # the training loop's, handled by RLTuner
+        kw.pop(key, None)
     if algo == "ppo":
         n_steps = max(2, min(int(kw.get("n_steps", 2048)), n_timesteps // n_envs))
         kw["n_steps"] = n_steps
@@ -213,6 +407,11 @@ class RLTuner:
         tuned: read the hyperparameters of ``ilc-gym rl-search``
             (``agents/hyperparams/tuned/<algo>.yml``) instead of the default file; the
             tuner is then named ``<algo>-tuned``.
+        setup: the hyperparameter set (:data:`SETUPS`); ``"zoo"`` names the tuner
+            ``<algo>-zoo`` and reads ``agents/hyperparams/zoo/<algo>.yml``, whose
+            training-loop keys (``normalize``, ``end_is_terminal``, ``warmup``,
+            ``init_at_base``, ``validate_every``, ``validation_seeds``) are applied
+            here; any set may use them through ``hyperparams``.
         torch_threads: torch's intra-op threads while tuning (``torch_threads()``;
             None: torch's own setting; "default": ``DEFAULT_TORCH_THREADS``).
     """
@@ -229,6 +428,7 @@ class RLTuner:
         verbose: int = 0,
         tuned: bool = False,
         torch_threads: int | str | None = "default",
+        setup: str = "default",
     ) -> None:
         if algo not in ALGOS:
             raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
@@ -240,7 +440,12 @@ class RLTuner:
             raise ValueError("tensorboard=True logs into out_dir/logs: give out_dir or a folder")
         self.algo = algo
         self.action_mode = action_mode
-        self.tuned = bool(tuned)
+        if setup not in SETUPS:
+            raise ValueError(f"setup must be one of {SETUPS}, got {setup!r}")
+        if tuned and setup not in ("default", "tuned"):
+            raise ValueError(f"give tuned=True or setup={setup!r}, not both")
+        self.setup = "tuned" if tuned else setup
+        self.tuned = self.setup == "tuned"
         if torch_threads == "default":
             torch_threads = DEFAULT_TORCH_THREADS[algo]
         if torch_threads is not None and (
@@ -250,7 +455,7 @@ class RLTuner:
                 f'torch_threads must be >= 1, None or "default", got {torch_threads!r}'
             )
         self.torch_threads = torch_threads
-        base = f"{algo}-tuned" if self.tuned else algo
+        base = algo if self.setup == "default" else f"{algo}-{self.setup}"
         suffix = {"absolute": "", "increment": "-inc", "residual": "-res"}[action_mode]
         self.name = base + suffix
         self.overrides = dict(hyperparams or {})
@@ -262,6 +467,8 @@ class RLTuner:
         self.eval_seed = int(eval_seed)
         self.verbose = int(verbose)
         self.model: BaseAlgorithm | None = None
+        #: the trained policy as a predictor of raw observations (normalized inside)
+        self.predictor: NormalizedPredictor | None = None
 
     def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
         """Train within ``budget`` env steps (training + the evaluation episode) from
@@ -274,11 +481,19 @@ class RLTuner:
         env_kwargs = {**dict(env_kwargs or {}), "action_mode": self.action_mode}
         cfg = EnvConfig.from_env_kwargs(env_kwargs)
         # deep copy: SB3 writes into policy_kwargs (e.g. SAC adds use_sde)
-        table = load_hyperparams(self.algo, cfg.env_id, tuned=self.tuned)
+        table = load_hyperparams(self.algo, cfg.env_id, setup=self.setup)
         hp = copy.deepcopy({**table, **self.overrides})
+        loop = {k: hp.pop(k) for k in _LOOP_KEYS if k in hp}
         policy = hp.pop("policy", "MlpPolicy")
-        train_budget = int(budget) - cfg.horizon  # the evaluation episode is charged too
-        n_timesteps = min(int(hp.pop("n_timesteps")), train_budget)
+        val_sets = _validation_sets(cfg, loop)
+        n_timesteps = int(hp.pop("n_timesteps"))
+        val_cost = 0
+        if val_sets:  # every validation episode is charged: reserve them
+            every = int(loop["validate_every"])
+            per = sum(len(seeds) for _, seeds in val_sets) * cfg.horizon
+            val_cost = (-(-min(n_timesteps, int(budget)) // every) + 1) * per
+        train_budget = int(budget) - cfg.horizon - val_cost  # the evaluation episode too
+        n_timesteps = min(n_timesteps, train_budget)
         n_envs = min(int(hp.pop("n_envs", 8)), n_timesteps)
         if n_envs < 1:
             raise BudgetExceeded(
@@ -289,7 +504,20 @@ class RLTuner:
         # cfg.env_kwargs: the env id's registered defaults (e.g. the vertical arm) applied
         # VecMonitor: episode returns in SB3's logs (rollout/ep_rew_mean); numbers unchanged
         vec = VecMonitor(make_sb3_vec_env(n_envs, seed=seed, env_id=cfg.env_id, **cfg.env_kwargs))
-        model = ALGOS[self.algo](policy, vec, seed=seed, device="cpu", verbose=self.verbose, **kw)
+        if loop.get("end_is_terminal"):
+            vec = EndIsTerminal(vec)
+        norm = loop.get("normalize")
+        if norm:
+            vec = VecNormalize(vec, norm_obs=bool(norm.get("obs", True)),
+                               norm_reward=bool(norm.get("reward", True)),
+                               clip_obs=float(norm.get("clip_obs", 10.0)),
+                               gamma=float(kw.get("gamma", 0.99)))  # fmt: skip
+        cls = ALGOS[self.algo]
+        if loop.get("warmup", "uniform") == "policy" and self.algo != "ppo":
+            cls = {"sac": SACPolicyWarmup, "td3": TD3PolicyWarmup}[self.algo]
+        model = cls(policy, vec, seed=seed, device="cpu", verbose=self.verbose, **kw)
+        if loop.get("init_at_base"):
+            _init_at_base(model, self.algo)
         formats = []
         if self.out_dir is not None:
             formats.append(make_output_format("csv", str(self.out_dir / "logs")))
@@ -301,13 +529,23 @@ class RLTuner:
         if formats:
             model.set_logger(Logger(folder=None, output_formats=formats))
         cb = BudgetCallback(train_budget)
+        vcb = ValidationCallback(int(loop["validate_every"]), val_sets) if val_sets else None
         try:
-            model.learn(total_timesteps=n_timesteps, callback=cb)
+            model.learn(total_timesteps=n_timesteps, callback=[cb, vcb] if vcb else cb)
         finally:
             vec.close()
             model.logger.close()  # flush and close the CSV (and TensorBoard) files
             count_refereed(model.num_timesteps)  # every sub-env's trial of every step
-        spent = int(model.num_timesteps) + cfg.horizon  # training + the evaluation episode
+        stats = normalizer_stats(vec)
+        selected: dict[str, Any] = {}
+        if vcb is not None:
+            step, mean, stats = vcb.restore_best()
+            selected = {
+                "validation_curve": vcb.curve, "selected_train_steps": step,
+                "selected_validation_mean": mean, "validation_trials": vcb.trials,
+            }  # fmt: skip
+        # training + validation + the evaluation episode
+        spent = int(model.num_timesteps) + (vcb.trials if vcb else 0) + cfg.horizon
         if spent > budget:  # the callback makes this unreachable; keep the guard loud
             raise BudgetExceeded(f"{self.name} spent {spent} > budget {budget}")
         self.model = model
@@ -320,14 +558,19 @@ class RLTuner:
             "eval_seed": self.eval_seed,
             "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
         }
+        if loop:  # only then: the default methods' results stay byte for byte
+            extra["loop"] = loop
+            extra["normalizer"] = stats
+            extra.update(selected)
         if self.tuned:  # only then: the default methods' results stay byte for byte
             extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
             extra["hyperparams_sha256"] = tuned_hyperparams_sha256(self.algo)
         if self.out_dir is not None:
             model.save(self.out_dir / "model.zip")
             extra["model_path"] = str(self.out_dir / "model.zip")
+        self.predictor = NormalizedPredictor(model, stats)
         e, schedule, div = rollout_policy(
-            model, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
+            self.predictor, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
         )
         count_refereed(cfg.horizon if div is None else div + 1)  # the episode, to its end
         log = [{**ep, "method": self.name} for ep in cb.episodes]

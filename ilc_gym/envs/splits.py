@@ -25,7 +25,8 @@ The robot family (``robot_family``) keeps its instances apart by robot: tuners f
 the ``"train"`` split's robots, and the test set is the fixed held-out draws
 ``0 .. FAMILY_TEST_DRAWS - 1`` (``robot_family="heldout"``, ``heldout_index``), each played
 at the reset seeds :data:`FAMILY_TEST_SEEDS` (``ilc-gym headroom`` and ``ilc-gym
-sequential`` judge on them).
+sequential`` judge on them). Its validation set is the other held-out draws,
+:data:`FAMILY_VALIDATION_DRAWS`, each at the first validation seed.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from __future__ import annotations
 __all__ = [
     "FAMILY_TEST_DRAWS",
     "FAMILY_TEST_SEEDS",
+    "FAMILY_VALIDATION_DRAWS",
     "HELD_OUT_START",
     "N_TEST",
     "N_VALIDATION",
@@ -45,6 +47,9 @@ __all__ = [
 FAMILY_TEST_DRAWS = 16
 #: ... each played at these reset seeds (the robots, not the seeds, are held out)
 FAMILY_TEST_SEEDS = (9000, 9001, 9002)
+#: the robot family's validation set: the held-out draws after the test draws (the
+#: family holds 32), for model selection (RL checkpoints); each at one validation seed
+FAMILY_VALIDATION_DRAWS = tuple(range(16, 32))
 #: the first held-out seed: every training seed (each a uint32) is below it
 HELD_OUT_START = 2**32
 #: offset of the validation block from ``HELD_OUT_START`` (test seeds come first)
