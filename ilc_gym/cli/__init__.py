@@ -40,6 +40,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "agents.study.rl_search",
         "Optuna search of PPO/SAC/TD3 hyperparameters (rl-zoo3 way)",
     ),
+    "rl-study": (
+        "agents.study.rl_study",
+        "PPO/SAC/TD3 set up by field practice, against the best constants and the switch rule",
+    ),
     "study": (
         "agents.study.parts",
         "the tuner study in named resumable parts, and its results page",
