@@ -174,7 +174,8 @@ def evaluate(
 def deterministic(env_kwargs: dict[str, Any] | None) -> bool:
     """True if every reset seed of the task ``env_kwargs`` gives the same episode (the
     env's ``core.stochastic`` is False): then its splits hold one seed each."""
-    kw = {k: v for k, v in dict(env_kwargs or {}).items() if k != "action_mode"}
+    action_keys = ("action_mode", "base_gains", "residual_decades")  # not the task's
+    kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in action_keys}
     env = EnvConfig.from_env_kwargs(kw, check=False).make()
     try:
         return not env.unwrapped.core.stochastic

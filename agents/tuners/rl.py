@@ -286,17 +286,25 @@ class TD3PolicyWarmup(_PolicyWarmup, TD3):
     """TD3 with the policy's (plus action noise) actions in its warm-up."""
 
 
-def _init_at_base(model: BaseAlgorithm, algo: str) -> None:
+def _init_at_base(model: BaseAlgorithm, algo: str, log_std_init: float | None) -> None:
     """Start the policy's mean action at 0, the residual mode's base gains: the last
     layer of the actor is scaled by 0.01 and its bias zeroed (PPO's orthogonal init
-    already does this, with gain 0.01)."""
+    already does this, with gain 0.01).
+
+    SAC's log-std is a layer of its own (state-dependent; ``log_std_init`` sets it only
+    with gSDE), whose random init gives a std near 1: it is scaled by 0.01 too, with
+    its bias at ``log_std_init``, so SAC starts with the std it was given."""
     if algo == "ppo":
         return
-    layers = [m for m in model.actor.mu.modules() if isinstance(m, nn.Linear)]
+    mu = model.actor.mu
+    layers = [m for m in mu.modules() if isinstance(m, nn.Linear)]
     last = layers[-1]
     with torch.no_grad():
         last.weight.mul_(0.01)
         last.bias.zero_()
+        if algo == "sac" and not model.actor.use_sde and log_std_init is not None:
+            model.actor.log_std.weight.mul_(0.01)
+            model.actor.log_std.bias.fill_(float(log_std_init))
     if algo == "td3":
         model.actor_target.load_state_dict(model.actor.state_dict())
 
@@ -319,8 +327,10 @@ def _validation_sets(cfg: EnvConfig, loop: dict[str, Any]) -> list[tuple[EnvConf
                  seeds) for i in splits.FAMILY_VALIDATION_DRAWS]  # fmt: skip
     task = {k: v for k, v in kw.items() if k not in ("action_mode", "base_gains",
                                                       "residual_decades")}  # fmt: skip
-    from agents.tuners.evaluate import split_seeds
+    from agents.tuners.evaluate import deterministic, split_seeds
 
+    # a deterministic task (TT3000ILC-v0) has one validation episode
+    n = None if deterministic(task) else n
     return [(EnvConfig.from_env_kwargs(kw), split_seeds(task, "validation", n))]
 
 
@@ -517,7 +527,7 @@ class RLTuner:
             cls = {"sac": SACPolicyWarmup, "td3": TD3PolicyWarmup}[self.algo]
         model = cls(policy, vec, seed=seed, device="cpu", verbose=self.verbose, **kw)
         if loop.get("init_at_base"):
-            _init_at_base(model, self.algo)
+            _init_at_base(model, self.algo, kw.get("policy_kwargs", {}).get("log_std_init"))
         formats = []
         if self.out_dir is not None:
             formats.append(make_output_format("csv", str(self.out_dir / "logs")))

@@ -1,0 +1,265 @@
+"""``ilc-gym rl-study``: RL set up as the field sets up low-dimensional control, trained
+long, selected on validation seeds, judged on the test set against the best constants
+and the switch rule.
+
+Every run trains one agent of the ``zoo`` hyperparameter set (``agents/hyperparams/zoo``)
+in the residual action mode around the task's best constants
+(:data:`agents.study.sequential.BEST_CONSTANTS`, chosen on validation seeds), on the
+training episodes of the task (the robot family: a fresh training robot at every reset,
+domain randomization). Its checkpoints are compared on validation seeds (the family:
+the held-out draws 16-31) and the best is the answer; its closed-loop episodes on the
+test set (:meth:`agents.study.sequential.SequentialConfig.eval_sets`, the same
+episodes as the sequential study's) are paired seed by seed with those of the best
+constants and of the fitted switch rule, read from the committed sequential study.
+
+The ablation (``--ablation``) trains PPO on the digital task from the project's old
+setup (the default hyperparameters in the absolute mode), with one change at a time,
+and the full ``zoo`` setup, each judged by its final policy, so that a reader sees which
+change matters.
+
+Each run is a piece under ``OUT/jobs`` (checked job files; a rerun resumes), with its
+model under ``OUT/models`` (its sha256 in the job file).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.study import stats
+from agents.study.jobstore import JobStore, check_out_dir, prepare_out, write_json_atomic
+from agents.study.sequential import BEST_CONSTANTS, SequentialConfig
+from ilc_gym.common.cli import Parser, UsageError
+from ilc_gym.common.folder import command_locks
+
+__all__ = ["ABLATION", "ALGOS", "TASKS", "main", "pieces", "run_piece", "summarize"]
+
+TASKS = ("digital", "v0", "family")
+ALGOS = ("ppo", "sac", "td3")
+#: the ablation's variants: name -> (setup, action mode, overrides); each is the old
+#: setup with one change, then all of them (the ``zoo`` set, judged by its final policy)
+ABLATION: dict[str, tuple[str, str, dict[str, Any]]] = {
+    "old": ("default", "absolute", {}),
+    "+residual": ("default", "residual", {}),
+    "+small-std": ("default", "absolute", {"policy_kwargs": {"net_arch": [64, 64],
+                                                             "log_std_init": -3.0}}),
+    "+normalize": ("default", "absolute", {"normalize": {"obs": True, "reward": True}}),
+    "+end-terminal": ("default", "absolute", {"end_is_terminal": True}),
+    "zoo": ("zoo", "residual", {"validate_every": 0}),
+}  # fmt: skip
+#: the sequential study's committed pieces: the rivals' episodes on the same test set
+SEQUENTIAL_JOBS = Path("experiments/results/sequential/jobs")
+RIVALS = ("best-constants", "cmaes-switch")
+
+
+def _base(task: str) -> list[float]:
+    return [float(g) for g in BEST_CONSTANTS[task][0]]
+
+
+def run_piece(spec: dict[str, Any]) -> dict[str, Any]:
+    """Train one agent (``spec``: task, algo, seed, timesteps, setup, mode, overrides,
+    out, key), then its closed-loop episodes on the task's test set. Runs in a worker."""
+    import numba
+    import torch
+
+    from agents.tuners.evaluate import rollout_episodes
+    from agents.tuners.protocol import EnvConfig
+    from agents.tuners.rl import RLTuner
+
+    numba.set_num_threads(1)  # one core per piece; the pool runs them side by side
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    cfg = SequentialConfig()
+    task, mode = spec["task"], spec["mode"]
+    act_kw: dict[str, Any] = {"action_mode": mode}
+    if mode == "residual":
+        act_kw["base_gains"] = _base(task)
+    fit_kw = {**cfg.fit_kwargs(task), **act_kw}
+    hp = {**spec["overrides"], "n_timesteps": spec["timesteps"]}
+    tuner = RLTuner(spec["algo"], mode, setup=spec["setup"], hyperparams=hp, torch_threads=1)
+    res = tuner.tune(10**9, spec["seed"], {k: v for k, v in fit_kw.items() if k != "action_mode"})
+    eps = [rollout_episodes(tuner.predictor, EnvConfig.from_env_kwargs({**kw, **act_kw}), seeds)
+           for kw, seeds in cfg.eval_sets(task)]  # fmt: skip
+    out = Path(spec["out"])
+    rel = f"models/{spec['key']}.zip"
+    (out / "models").mkdir(parents=True, exist_ok=True)
+    tmp = out / "models" / f".{spec['key']}.tmp.zip"
+    tuner.model.save(str(tmp))
+    os.replace(tmp, out / rel)
+    digest = hashlib.sha256((out / rel).read_bytes()).hexdigest()
+    ex = res.extra
+    return {
+        "task": task, "algo": spec["algo"], "seed": spec["seed"], "setup": spec["setup"],
+        "mode": mode, "variant": spec.get("variant"),
+        "returns": [float(x) for ep in eps for x in ep.returns],
+        "diverged": int(sum(int(ep.diverged.sum()) for ep in eps)),
+        "train_steps": ex["train_steps"], "trials_spent": res.trials_spent,
+        "validation_curve": ex.get("validation_curve"),
+        "selected_train_steps": ex.get("selected_train_steps"),
+        "selected_validation_mean": ex.get("selected_validation_mean"),
+        "normalizer": ex.get("normalizer"), "hyperparams": ex["hyperparams"],
+        "loop": ex.get("loop"), "model": {"path": rel, "sha256": digest},
+        "wall_s": time.perf_counter() - t0,
+    }  # fmt: skip
+
+
+def pieces(
+    tasks: tuple[str, ...],
+    algos: tuple[str, ...],
+    seeds: int,
+    timesteps: dict[str, int],
+    ablation_steps: int,
+    ablation_seeds: int,
+) -> list[dict[str, Any]]:
+    """The runs, in the order they are started: the first two seeds of every (task,
+    algo), the ablation, then the remaining seeds (so a budget cut short still has
+    every row)."""
+    main: list[dict[str, Any]] = []
+    for s in range(seeds):
+        for task in tasks:
+            for algo in algos:
+                steps = timesteps[algo] if task == "digital" else min(timesteps[algo], 300_000)
+                main.append({"key": f"{task}__{algo}-zoo__s{s}", "task": task, "algo": algo,
+                             "seed": s, "timesteps": steps, "setup": "zoo", "mode": "residual",
+                             "overrides": {}})  # fmt: skip
+    abl = [{"key": f"ablation__{name.lstrip('+')}__ppo__s{s}", "task": "digital", "algo": "ppo",
+            "seed": s, "timesteps": ablation_steps, "setup": setup, "mode": mode,
+            "overrides": ov, "variant": name}
+           for s in range(ablation_seeds)
+           for name, (setup, mode, ov) in ABLATION.items()]  # fmt: skip
+    first = [p for p in main if p["seed"] < 2]
+    rest = [p for p in main if p["seed"] >= 2]
+    return first + abl + rest
+
+
+def _rivals(task: str) -> dict[str, np.ndarray]:
+    """The best constants' and the switch rule's test-set returns (sequential study)."""
+    out = {}
+    for m in RIVALS:
+        d = json.loads((SEQUENTIAL_JOBS / f"eval__{task}__{m}.json").read_text())
+        out[m] = np.asarray(d["data"]["returns"], dtype=np.float64)
+    return out
+
+
+def _paired(runs: list[dict[str, Any]], ref: np.ndarray) -> dict[str, Any]:
+    """Each run's paired mean difference over the test episodes; their mean over
+    training seeds, with the standard error across seeds and a bootstrap interval."""
+    per = np.array([np.mean(np.asarray(r["returns"]) - ref) for r in runs])
+    se = float(per.std(ddof=1) / np.sqrt(per.size)) if per.size > 1 else float("nan")
+    _, lo, hi = stats.stratified_bootstrap_ci(per[:, None], stats.mean, reps=2000, seed=0)
+    return {"per_seed": per.tolist(), "mean": float(per.mean()), "se_seeds": se,
+            "ci95": [lo, hi]}  # fmt: skip
+
+
+def summarize(records: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Rows by task and algorithm (and the ablation's by variant): per-seed test means,
+    IQM over seeds x episodes with a stratified bootstrap interval (runs resampled
+    within each test episode), and the paired differences with the rivals."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for key, r in sorted(records.items()):
+        name = f"ppo {r['variant']}" if key.startswith("ablation__") else f"{r['algo']}-zoo"
+        groups.setdefault((r["task"], name), []).append(r)
+    out: dict[str, Any] = {}
+    for (task, name), runs in groups.items():
+        rivals = _rivals(task)
+        a = np.array([r["returns"] for r in runs])  # (seeds, episodes)
+        point, lo, hi = stats.stratified_bootstrap_ci(a, stats.iqm, reps=2000, seed=0)
+        row = {
+            "seeds": [r["seed"] for r in runs], "n_seeds": len(runs),
+            "test_means": a.mean(axis=1).tolist(), "mean": float(a.mean()),
+            "iqm": [point, lo, hi], "diverged": int(sum(r["diverged"] for r in runs)),
+            "train_steps": [r["train_steps"] for r in runs],
+            "selected_train_steps": [r["selected_train_steps"] for r in runs],
+            "wall_s": [r["wall_s"] for r in runs],
+        }  # fmt: skip
+        for m, ref in rivals.items():
+            row[f"vs_{m}"] = _paired(runs, ref)
+            row[f"{m}_mean"] = float(ref.mean())
+        out.setdefault(task, {})[name] = row
+    return out
+
+
+def render(summary: dict[str, Any]) -> str:
+    """The Markdown report."""
+    lines = ["# RL set up by field practice, judged on the test set", ""]
+    for task, rows in summary.items():
+        lines += [f"## {task}", "",
+                  "| row | seeds | steps | test mean | IQM [95% CI] | vs best constants "
+                  "| vs switch rule |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+        for name, r in rows.items():
+            vb, vs = r["vs_best-constants"], r["vs_cmaes-switch"]
+            steps = sorted(set(r["train_steps"]))
+            lines.append(
+                f"| {name} | {r['n_seeds']} | {'/'.join(f'{s:,}' for s in steps)} "
+                f"| {r['mean']:.3f} | {r['iqm'][0]:.3f} [{r['iqm'][1]:.3f}, {r['iqm'][2]:.3f}] "
+                f"| {vb['mean']:+.3f} ± {vb['se_seeds']:.3f} | {vs['mean']:+.3f} ± "
+                f"{vs['se_seeds']:.3f} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ilc-gym rl-study``."""
+    p = Parser(prog="ilc-gym rl-study", description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True, help="the study's folder (resumes if it exists)")
+    p.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
+    p.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS))
+    p.add_argument("--seeds", type=int, default=5, help="training seeds per (task, algo)")
+    p.add_argument("--ppo-timesteps", type=int, default=300_000)
+    p.add_argument("--offpolicy-timesteps", type=int, default=100_000)
+    p.add_argument("--ablation-timesteps", type=int, default=50_000)
+    p.add_argument("--ablation-seeds", type=int, default=2, help="0: no ablation")
+    p.add_argument("--workers", type=int, default=2, help="runs side by side (processes)")
+    p.add_argument("--only", nargs="*", default=None, help="run only these piece keys")
+    args = p.parse_args(argv)
+    for opt in ("seeds", "workers", "ppo_timesteps", "offpolicy_timesteps", "ablation_timesteps"):
+        if not 1 <= getattr(args, opt) <= 10**7:
+            raise UsageError(f"--{opt.replace('_', '-')} must lie in [1, 10**7]")
+    if not 0 <= args.ablation_seeds <= 20:
+        raise UsageError("--ablation-seeds must lie in [0, 20]")
+    out = check_out_dir(args.out)
+    todo = pieces(tuple(args.tasks), tuple(args.algos), args.seeds,
+                  {"ppo": args.ppo_timesteps, "sac": args.offpolicy_timesteps,
+                   "td3": args.offpolicy_timesteps},
+                  args.ablation_timesteps, args.ablation_seeds)  # fmt: skip
+    config = {"command": "rl-study", "tasks": args.tasks, "algos": args.algos,
+              "seeds": args.seeds, "ppo_timesteps": args.ppo_timesteps,
+              "offpolicy_timesteps": args.offpolicy_timesteps,
+              "ablation_timesteps": args.ablation_timesteps,
+              "ablation_seeds": args.ablation_seeds}  # fmt: skip
+    with command_locks():
+        prepare_out(out, config, overwrite=False)
+        store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
+        if args.only is not None:
+            todo = [p for p in todo if p["key"] in set(args.only)]
+        left = [p for p in todo if not store.done(p["key"])]
+        print(f"rl-study: {len(todo) - len(left)} of {len(todo)} runs done before; "
+              f"{len(left)} to run on {args.workers} workers", file=sys.stderr)  # fmt: skip
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futs = {pool.submit(run_piece, {**p, "out": str(out)}): p for p in left}
+            for i, f in enumerate(as_completed(futs), 1):
+                p = futs[f]
+                rec = f.result()
+                store.save(p["key"], rec)
+                print(f"[{i}/{len(left)}] {p['key']}: test mean {np.mean(rec['returns']):.3f} "
+                      f"({rec['wall_s']:.0f} s; total {time.perf_counter() - t0:.0f} s)",
+                      file=sys.stderr, flush=True)  # fmt: skip
+        records = {p["key"]: store.load(p["key"]) for p in todo if store.done(p["key"])}
+        summary = summarize(records)
+        write_json_atomic(out / "rl_study.json", {"config": config, "summary": summary})
+        (out / "rl_study.md").write_text(render(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
