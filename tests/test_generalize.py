@@ -105,7 +105,11 @@ def test_closed_loop_rollout_of_a_saved_rl_model_adds_policy_rows(tmp_path):
     argv = ["--methods", "ppo", "--budget", "32", "--seeds", "0", "--out", str(out),
             "--rl-net-arch", "8", *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
     assert compare_main(argv) == 0
-    generalize_from(out, tmp_path / "gen", spreads=(0.1,), n_draws=2, closed_loop=True)
+    with pytest.raises(ValueError, match="trust_code=True"):  # a model is a pickle: opt in
+        generalize_from(out, tmp_path / "gen", spreads=(0.1,), n_draws=2, closed_loop=True)
+    # this test wrote the folder; trust_code also admits models recorded without a sha256
+    generalize_from(out, tmp_path / "gen", spreads=(0.1,), n_draws=2, closed_loop=True,
+                    trust_code=True)  # fmt: skip
     runs = json.loads((tmp_path / "gen" / "generalization.json").read_text())["runs"]
     assert sorted({(r["method"], r["spread"]) for r in runs}) == [
         ("ppo", 0.0), ("ppo", 0.1), ("ppo (policy)", 0.0), ("ppo (policy)", 0.1)

@@ -77,8 +77,10 @@ def test_policies_round_trip_and_bad_dicts():
     assert isinstance(as_policy(BEST), ConstantGains)
     with pytest.raises(ValueError, match="kind"):
         policy_from_dict({"kind": "nope"})
-    with pytest.raises(ValueError, match="GainPolicy"):
+    with pytest.raises(ValueError, match="refused"):  # not a policy class: never imported
         policy_from_dict({"class": "agents.tuners.policies:as_policy"})
+    with pytest.raises(ValueError, match="GainPolicy"):  # imported when trusted, then refused
+        policy_from_dict({"class": "agents.tuners.policies:as_policy"}, trust_code=True)
     with pytest.raises(ValueError, match="switch_at"):
         PhaseSchedule([BEST, SOFT], [0])
     with pytest.raises(ValueError, match="threshold"):

@@ -57,7 +57,12 @@ from tqdm import tqdm
 
 from agents.study import scores
 from agents.study.executors import EXECUTORS, run_jobs
-from agents.study.generalize import DEFAULT_N_DRAWS, DEFAULT_SPREADS, generalize_from
+from agents.study.generalize import (
+    DEFAULT_N_DRAWS,
+    DEFAULT_SPREADS,
+    check_closed_loop,
+    generalize_from,
+)
 from agents.study.jobstore import (
     JobStore,
     atomic_write_text,
@@ -436,7 +441,15 @@ def _parser() -> Parser:
     g.add_argument(
         "--closed-loop",
         action="store_true",
-        help="also roll out the saved RL models closed loop on each draw (slow)",
+        help="also roll out the saved RL models closed loop on each draw (slow); a model "
+        "is loaded only by its recorded path inside the folder and with its recorded sha256",
+    )
+    g.add_argument(
+        "--trust-code",
+        action="store_true",
+        help="with --closed-loop: load the saved models (pickles, which can run code) of a "
+        "folder this command did not write (--generalize-from DIR), or recorded without a "
+        "sha256; only for folders you trust (docs/security.md)",
     )
     return p
 
@@ -457,6 +470,8 @@ def _main(argv: list[str]) -> int:
     refuse_unless(args.closed_loop, "--closed-loop",
                   args.generalize or args.generalize_from is not None,
                   "with --generalize or --generalize-from")  # fmt: skip
+    refuse_unless(args.trust_code, "--trust-code", args.closed_loop,
+                  "with --closed-loop (the saved models it loads)")  # fmt: skip
     if args.executor == "ray" and importlib.util.find_spec("ray") is None:
         raise UsageError("--executor", "ray needs Ray: pip install 'ilc-gym[ray]'")
     out = check_out_dir(args.out)
@@ -464,13 +479,18 @@ def _main(argv: list[str]) -> int:
         t0 = time.perf_counter()
         if not (args.generalize_from / "results.json").is_file():
             raise UsageError("--generalize-from", f"{args.generalize_from} has no results.json")
+        if args.closed_loop:  # the saved models' checks, before the folder is claimed
+            try:
+                check_closed_loop(args.generalize_from, args.methods, trust_code=args.trust_code)
+            except ValueError as exc:
+                raise UsageError("--generalize-from", str(exc)) from None
         check_not_owned(out, "--out", "compare")
         lock_folder(out, command="compare --generalize-from")
         atomic_write_text(out / "command.txt", "ilc-gym compare " + shlex.join(argv) + "\n")
         try:
             table = generalize_from(
                 args.generalize_from, out, tuple(args.spreads), args.n_draws, args.methods,
-                closed_loop=args.closed_loop,
+                closed_loop=args.closed_loop, trust_code=args.trust_code,
             )  # fmt: skip
         except ValueError as exc:
             raise UsageError("--generalize-from", str(exc)) from None
@@ -515,7 +535,8 @@ def _main(argv: list[str]) -> int:
     print(table)
     if args.generalize:
         print(generalize_from(out, out, tuple(args.spreads), args.n_draws,
-                              closed_loop=args.closed_loop))  # fmt: skip
+                              closed_loop=args.closed_loop, trust_code=args.trust_code,
+                              own=True))  # fmt: skip
     print(f"wrote {out}/ (table.md, summary.csv, results.json, plots) in "
           f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
     return 0

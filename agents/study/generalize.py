@@ -16,7 +16,10 @@ not credit. With ``closed_loop=True`` (CLI ``--closed-loop``) each saved RL mode
 (``model.zip``) is also rolled out, deterministically, on the env with
 ``mismatch_split="heldout"``, once per draw; those rows are labelled
 ``"<method> (policy)"``. This is one env episode per draw, so it is much slower than
-the batched replay.
+the batched replay. A saved model is a pickle, which can run code when it is loaded:
+it is loaded only by a path inside the results folder and only if its sha256 is the
+one recorded with it (:mod:`agents.tuners.model_files`), and from a folder you did
+not write (``--generalize-from DIR``) only with ``trust_code=True`` (``--trust-code``).
 
 Per (method, spread), over seeds x draws: final e^max (mean ± std and median), peak
 e^max = max_l e_l^max, the fraction monotone (rises up to the floor tolerance
@@ -42,6 +45,7 @@ from ilc_gym.physics.mismatch import HELDOUT_SEED
 __all__ = [
     "DEFAULT_N_DRAWS",
     "DEFAULT_SPREADS",
+    "check_closed_loop",
     "generalize",
     "generalize_from",
     "generalize_policies",
@@ -137,6 +141,54 @@ def _run_row(method: str, seed: int, spread: float, draw: int, e: np.ndarray,
     }  # fmt: skip
 
 
+def _model_record(res: TuningResult) -> dict[str, Any]:
+    """The model record (:mod:`agents.tuners.model_files`) of an RL result: its
+    ``extra["model_path"]`` relative to the results folder (``<out>/`` dropped, as
+    compare writes it) and ``extra["model_sha256"]`` (None if not recorded)."""
+    path = res.extra["model_path"]
+    if isinstance(path, str) and path.startswith("<out>/"):
+        path = path.removeprefix("<out>/")
+    return {"path": path, "sha256": res.extra.get("model_sha256")}
+
+
+def _saved_models(
+    rows: list[dict[str, Any]], results_dir: str | Path, *, trust_code: bool, own: bool
+) -> list[tuple[dict[str, Any], TuningResult, dict[str, Any]]]:
+    """(row, result, model record) of every row with a saved RL model, every record
+    checked (:func:`agents.tuners.model_files.check_model_record`); loads nothing."""
+    from agents.tuners.model_files import check_model_record
+
+    todo = []
+    for r in rows:
+        res = r["result"]
+        res = res if isinstance(res, TuningResult) else TuningResult.from_dict(res)
+        if "model_path" in res.extra and "algo" in res.extra:
+            todo.append((r, res, _model_record(res)))
+    if todo and not (own or trust_code):
+        raise ValueError(
+            f"results_dir: {results_dir} holds {len(todo)} saved RL model(s); a model file "
+            "is a pickle, which can run code when loaded, and this folder is not one this "
+            "command wrote: roll them out only with trust_code=True (CLI: --trust-code), "
+            "and only if you trust who wrote it"
+        )
+    for r, _res, rec in todo:
+        try:
+            check_model_record(Path(results_dir), rec, trust_code=trust_code)
+        except ValueError as exc:
+            raise ValueError(f"results_dir: {r['method']} seed {r['seed']}: {exc}") from None
+    return todo
+
+
+def check_closed_loop(
+    results_dir: str | Path, methods: list[str] | None = None, *, trust_code: bool = False,
+    own: bool = False,
+) -> None:  # fmt: skip
+    """Raise the ``ValueError`` that :func:`generalize_policies` would raise on the saved
+    models of ``results_dir`` before it loads any (nothing is loaded or run here)."""
+    _saved_models(load_results(results_dir, methods), results_dir, trust_code=trust_code,
+                  own=own)  # fmt: skip
+
+
 def generalize_policies(
     rows: list[dict[str, Any]],
     results_dir: str | Path,
@@ -145,30 +197,29 @@ def generalize_policies(
     *,
     eval_seed: int = 0,
     nominal: bool = True,
+    trust_code: bool = False,
+    own: bool = False,
 ) -> list[dict[str, Any]]:
     """Closed-loop rollouts of the saved RL models on the env's held-out draws.
 
     Rows without a saved model (non-RL methods, or RL run without ``out_dir``) are
-    skipped; a listed model file that is missing raises ``ValueError``.
+    skipped. A saved model is loaded only from inside ``results_dir``, by its recorded
+    relative path, and only if its sha256 is the recorded one; and only if ``own`` (the
+    folder is one you wrote: compare's ``--generalize`` on its own ``--out``) or
+    ``trust_code`` (you trust who wrote it; it also admits models recorded without a
+    sha256). Otherwise ``ValueError``, before any model is loaded.
     """
     from agents.tuners.evaluate import rollout_episodes
-    from agents.tuners.rl import load_model
+    from agents.tuners.model_files import load_model_checked
 
     runs: list[dict[str, Any]] = []
-    todo = []
-    for r in rows:
-        res = r["result"]
-        res = res if isinstance(res, TuningResult) else TuningResult.from_dict(res)
-        if "model_path" in res.extra and "algo" in res.extra:
-            todo.append((r, res))
+    todo = _saved_models(rows, results_dir, trust_code=trust_code, own=own)
     levels = ([0.0] if nominal else []) + [float(s) for s in spreads]
     bar = tqdm(total=len(todo) * sum(1 if s == 0 else n_draws for s in levels),
                desc="generalize (policies)", unit="episode", file=sys.stderr)  # fmt: skip
-    for r, res in todo:
-        path = Path(str(res.extra["model_path"]).replace("<out>", str(results_dir)))
-        if not path.exists():
-            raise ValueError(f"results_dir: model {path} of {r['method']} not found")
-        model = load_model(path, res.extra["algo"])
+    for r, res, rec in todo:
+        model = load_model_checked(Path(results_dir), rec, res.extra["algo"],
+                                   trust_code=trust_code)  # fmt: skip
         kw = {**res.extra.get("env_kwargs", {}), "action_mode": res.extra["action_mode"]}
         for spread in levels:
             cfg = EnvConfig.from_env_kwargs(heldout_env_kwargs(kw, spread, n_draws))
@@ -321,15 +372,21 @@ def generalize_from(
     methods: list[str] | None = None,
     *,
     closed_loop: bool = False,
+    trust_code: bool = False,
+    own: bool = False,
 ) -> str:
     """Read ``results_dir/results.json``, evaluate on held-out draws, write under ``out``.
 
-    ``closed_loop`` adds the rollouts of the saved RL models (:func:`generalize_policies`).
+    ``closed_loop`` adds the rollouts of the saved RL models (:func:`generalize_policies`:
+    they are loaded only with ``own`` or ``trust_code``, checked before anything runs).
     """
     rows = load_results(results_dir, methods)
+    if closed_loop:  # refused before the replay, not after it
+        _saved_models(rows, results_dir, trust_code=trust_code, own=own)
     runs = generalize(rows, spreads, n_draws)
     if closed_loop:
-        runs += generalize_policies(rows, results_dir, spreads, n_draws)
+        runs += generalize_policies(rows, results_dir, spreads, n_draws, trust_code=trust_code,
+                                    own=own)  # fmt: skip
     meta = {"source": str(results_dir), "spreads": list(spreads), "n_draws": n_draws,
             "heldout_seed": HELDOUT_SEED, "closed_loop": closed_loop}  # fmt: skip
     table, _ = write_generalization(runs, Path(out), meta)

@@ -53,6 +53,7 @@ import numpy as np
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out
 from agents.tuners.budget import make_vec, play, replay
 from agents.tuners.methods import RL_METHODS, file_key, make_tuner, method_type, run_tuner
+from agents.tuners.policies import TRUST_CODE_HELP
 from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError
@@ -323,11 +324,20 @@ def _meta_key(method: str) -> str:
 
 
 def meta_piece(cfg: HeadroomConfig, out: Path, method: str = "ppo") -> dict[str, Any]:
-    """RL ``method`` meta-trained on training robots (``robot_family="train"``); model saved."""
+    """RL ``method`` meta-trained on training robots (``robot_family="train"``); model saved
+    (atomically, :func:`agents.tuners.model_files.save_model`) with its sha256."""
+    from agents.tuners.model_files import save_model
+
     tuner = make_tuner(method, out_dir=out / _meta_dir(method))
     res = tuner.tune(cfg.ppo_timesteps + cfg.horizon, cfg.tuner_seed, cfg.env_kwargs("train"))
-    return {"model_path": f"{_meta_dir(method)}/model.zip", "train_steps": res.extra["train_steps"],
-            "wall_time": res.wall_time}  # fmt: skip
+    rec = save_model(tuner.model, out, f"{_meta_dir(method)}/model.zip")  # type: ignore[attr-defined]
+    return {"model_path": rec["path"], "model_sha256": rec["sha256"],
+            "train_steps": res.extra["train_steps"], "wall_time": res.wall_time}  # fmt: skip
+
+
+def _model_record(job: dict[str, Any]) -> dict[str, Any]:
+    """The model record (:mod:`agents.tuners.model_files`) of a meta piece's job."""
+    return {"path": job.get("model_path"), "sha256": job.get("model_sha256")}
 
 
 def ppo_piece(cfg: HeadroomConfig, out: Path) -> dict[str, Any]:
@@ -383,8 +393,17 @@ def eval_piece(
     }  # fmt: skip
 
 
-def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[dict[str, Any]]:
-    """Run (or resume) every piece under ``out/jobs``; return the per-draw evaluations."""
+def run_study(
+    cfg: HeadroomConfig, out: Path, *, progress: bool = True, trust_code: bool = False
+) -> list[dict[str, Any]]:
+    """Run (or resume) every piece under ``out/jobs``; return the per-draw evaluations.
+
+    A meta-trained model is loaded only by its job's path inside ``out`` and only if
+    its sha256 is the recorded one (``trust_code``: also one recorded without a sha256,
+    by an older version); every record is checked before any evaluation runs.
+    """
+    from agents.tuners.model_files import check_model_record, load_model_checked
+
     store = JobStore(out / "jobs")
     t_start = time.perf_counter()
     metas = list(cfg.meta_methods) if cfg.ppo_timesteps > 0 else []
@@ -412,12 +431,17 @@ def run_study(cfg: HeadroomConfig, out: Path, *, progress: bool = True) -> list[
     softs = [np.array(rules[k]["soft_gains"]) for k in ("one_line", "fitted")]
     policies: dict[str, Any] = {}
     trained = {m: piece(_meta_key(m), lambda m=m: meta_piece(cfg, out, m)) for m in metas}
+    for m, job in trained.items():  # refused here, before any evaluation, not midway
+        try:
+            check_model_record(out, _model_record(job), trust_code=trust_code)
+        except ValueError as exc:
+            raise ValueError(f"jobs/{_meta_key(m)}.json: {exc}") from None
 
     def policy(m: str = "ppo") -> Any | None:  # loaded only when an evaluation needs it
         if m in trained and m not in policies:
-            from agents.tuners.rl import load_model
-
-            policies[m] = load_model(out / trained[m]["model_path"], m.removesuffix("-tuned"))
+            policies[m] = load_model_checked(out, _model_record(trained[m]),
+                                             m.removesuffix("-tuned"),
+                                             trust_code=trust_code)  # fmt: skip
         return policies.get(m)
 
     evals = []
@@ -476,6 +500,7 @@ def _main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/headroom"))
     p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
+    p.add_argument("--trust-code", action="store_true", help=TRUST_CODE_HELP)
     args = p.parse_args(argv)
     ints = {k: getattr(args, k) for k in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds",
             "popsize", "robust_generations", "oracle_generations", "oracle_seeds",
@@ -506,7 +531,7 @@ def _main(argv: list[str] | None = None) -> int:
     prepare_out(out, {"command": "headroom", **manifest}, overwrite=args.overwrite)
     (out / "command.txt").write_text("ilc-gym headroom " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
-    evals = run_study(cfg, out)
+    evals = run_study(cfg, out, trust_code=args.trust_code)
     wall = time.perf_counter() - t0
     print(write_outputs(evals, cfg, out, wall))
     print(f"wrote {out}/ (headroom.md, headroom.json, oracle_gains.json, headroom.png, jobs/) "

@@ -8,6 +8,12 @@ A method is named in one of three ways (``--method`` of ``tune``, ``compare``,
 - the name of an entry point in the group ``ilc_gym.tuners`` of an installed package
   (``[project.entry-points."ilc_gym.tuners"]`` in its ``pyproject.toml``).
 
+A spec whose import fails, raises or calls ``sys.exit`` is a ``ValueError`` of one line
+naming the spec (the CLI: exit status 2). A spec is code you chose to run; what a file
+names is not: the gain policies stored in files are rebuilt only from built-in kinds,
+classes already imported, or installed entry points of ``ilc_gym.policies``
+(:func:`agents.tuners.policies.policy_from_dict`).
+
 The object found is a class (instantiated with no arguments) or an instance, with a
 ``search(task)`` method (:class:`TaskTuner`). It never builds an env itself: the
 referee (:func:`referee`) builds the task, a :class:`Task`, and the tuner plays
@@ -277,7 +283,16 @@ def plugin_names() -> list[str]:
     return sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
 
 
+def _failure(exc: BaseException) -> str:
+    """A plug-in's own failure in a few words: ``sys.exit(0)`` is named as such."""
+    if isinstance(exc, SystemExit):
+        return f"it called sys.exit({exc.code!r})"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
 def _load_object(spec: str) -> Any:
+    """The object ``spec`` names; any failure of the plug-in's import (an error it raises,
+    ``sys.exit``) is a one-line ``ValueError`` naming ``spec``. Ctrl-C propagates."""
     if ":" in spec:
         module_name, _, attr = spec.partition(":")
         if not module_name or not attr:
@@ -286,6 +301,9 @@ def _load_object(spec: str) -> Any:
             module = importlib.import_module(module_name)
         except ImportError as exc:
             raise ValueError(f"{spec!r}: cannot import {module_name!r} ({exc})") from None
+        except (Exception, SystemExit) as exc:  # the module itself fails or exits
+            raise ValueError(f"{spec!r}: importing {module_name!r} failed "
+                             f"({_failure(exc)})") from None  # fmt: skip
         obj: Any = module
         for part in attr.split("."):
             if not hasattr(obj, part):
@@ -301,8 +319,9 @@ def _load_object(spec: str) -> Any:
         )
     try:
         return eps[0].load()
-    except Exception as exc:  # the plugin's own import error, named
-        raise ValueError(f"{spec!r}: entry point {eps[0].value!r} fails to load ({exc})") from None
+    except (Exception, SystemExit) as exc:  # the plugin's own import error, named
+        raise ValueError(f"{spec!r}: entry point {eps[0].value!r} fails to load "
+                         f"({_failure(exc)})") from None  # fmt: skip
 
 
 def load_tuner(spec: object) -> TaskTuner:
@@ -314,6 +333,8 @@ def load_tuner(spec: object) -> TaskTuner:
             obj = obj()
         except TypeError as exc:
             raise ValueError(f"{spec!r}: a tuner class must take no arguments ({exc})") from None
+        except (Exception, SystemExit) as exc:  # its constructor fails or exits
+            raise ValueError(f"{spec!r}: building the tuner failed ({_failure(exc)})") from None
     if not callable(getattr(obj, "search", None)):
         raise ValueError(f"{spec!r}: a tuner needs a search(task) method ({type(obj).__name__})")
     return obj

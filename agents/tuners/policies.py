@@ -25,13 +25,30 @@ built-in kinds:
 
 A policy of your own subclasses :class:`GainPolicy` and implements ``gains`` (and
 ``reset`` if it keeps state), ``to_dict`` and a ``from_dict`` classmethod; its dict
-holds ``"class": "module.path:Name"`` so that :func:`policy_from_dict` can import it.
+holds ``"class": "module.path:Name"``.
+
+A policy dict is data, often read from a file someone else wrote, so it never decides
+what code is imported. :func:`policy_from_dict` rebuilds a ``"class"`` only if it is
+
+- a class already defined in this process (imported by your own code, e.g. the tuner
+  you named with ``--method``), which imports nothing new; or
+- the value of an installed entry point of the group ``ilc_gym.policies``
+  (:data:`POLICY_ENTRY_POINT_GROUP`), or a class of the module of an installed tuner
+  (group ``ilc_gym.tuners``): installed packages, which you chose to install.
+
+Anything else is refused with a ``ValueError`` naming the class, before anything is
+imported, unless you opt in: ``policy_from_dict(d, trust_code=True)``, or in a block
+``with trusting_code(): ...`` (the CLI's ``--trust-code``), for data you trust.
 """
 
 from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+from importlib.metadata import entry_points
 from typing import Any, ClassVar
 
 import numpy as np
@@ -39,13 +56,54 @@ import numpy as np
 from ilc_gym.common.gains import validate_gains
 
 __all__ = [
+    "POLICY_ENTRY_POINT_GROUP",
+    "TRUST_CODE_HELP",
     "ConstantGains",
     "GainPolicy",
     "PhaseSchedule",
     "SwitchRule",
     "as_policy",
+    "code_trusted",
     "policy_from_dict",
+    "trusting_code",
 ]
+
+#: the entry-point group installed packages declare their gain policies in
+#: (``[project.entry-points."ilc_gym.policies"]``, value ``"module.path:Name"``)
+POLICY_ENTRY_POINT_GROUP = "ilc_gym.policies"
+#: the entry-point group of installed tuners (:data:`agents.tuners.plugins.ENTRY_POINT_GROUP`)
+_TUNER_GROUP = "ilc_gym.tuners"
+#: the help of the CLI's ``--trust-code`` flag (the commands that read folders)
+TRUST_CODE_HELP = (
+    "trust the code the folder names: import policy classes its files name and load saved "
+    "models (pickles) it holds without a recorded sha256; only for folders you wrote or "
+    "trust (docs/security.md)"
+)
+
+#: policy classes defined in this process, by "module:qualname" (GainPolicy.__init_subclass__)
+_LOADED: dict[str, type[GainPolicy]] = {}
+#: the opt-in of :func:`trusting_code` (per thread and task: a new thread starts untrusted)
+_TRUST: ContextVar[bool] = ContextVar("ilc_gym_trust_code", default=False)
+
+
+@contextmanager
+def trusting_code(enabled: bool = True) -> Iterator[None]:
+    """Within the block, trust the code that data names (``enabled`` False: do not).
+
+    :func:`policy_from_dict` then imports any ``"class": "module.path:Name"`` a policy
+    dict names, and the commands that read folders load saved models recorded without
+    a sha256. Use it only for files you wrote or trust: importing a module runs it.
+    """
+    token = _TRUST.set(bool(enabled))
+    try:
+        yield
+    finally:
+        _TRUST.reset(token)
+
+
+def code_trusted() -> bool:
+    """True inside a :func:`trusting_code` block (the CLI's ``--trust-code``)."""
+    return _TRUST.get()
 
 
 class GainPolicy:
@@ -57,6 +115,11 @@ class GainPolicy:
 
     #: the ``kind`` of a built-in policy's dict (outside policies use ``"class"``)
     kind: ClassVar[str] = ""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Remember the class: a dict may name it without importing anything."""
+        super().__init_subclass__(**kwargs)
+        _LOADED[f"{cls.__module__}:{cls.__qualname__}"] = cls
 
     def reset(self, n: int) -> None:
         """Start ``n`` episodes (forget any per-episode state)."""
@@ -182,23 +245,72 @@ _KINDS: dict[str, type[GainPolicy]] = {
 }
 
 
-def policy_from_dict(d: dict[str, Any]) -> GainPolicy:
-    """The policy a :meth:`GainPolicy.to_dict` described: a built-in ``kind`` or an
-    outside ``"class": "module.path:Name"`` (imported, then its ``from_dict``)."""
+def _installed(spec: str) -> bool:
+    """True if ``spec`` (``module.path:Name``) is declared by an installed package: the
+    value of a ``ilc_gym.policies`` entry point, or in the module of an ``ilc_gym.tuners``
+    one. Reads the installed metadata only; imports nothing."""
+    module = spec.partition(":")[0]
+    for ep in entry_points(group=POLICY_ENTRY_POINT_GROUP):
+        if ep.value.replace(" ", "") == spec:
+            return True
+    return any(ep.module == module for ep in entry_points(group=_TUNER_GROUP))
+
+
+def _import_class(spec: str) -> object:
+    """The attribute ``Name`` of module ``module.path`` of ``spec``; a failing import
+    (an error, or ``sys.exit``) is a ``ValueError`` naming ``spec``."""
+    module, _, name = spec.partition(":")
+    try:
+        obj: object = importlib.import_module(module)
+    except (Exception, SystemExit) as exc:  # the module's own failure, named
+        raise ValueError(f"policy class {spec!r}: importing {module!r} failed "
+                         f"({type(exc).__name__}: {exc})") from None  # fmt: skip
+    for part in name.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"policy class {spec!r}: module {module!r} has no {name!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _policy_class(spec: object, trust_code: bool) -> type[GainPolicy]:
+    """The class a policy dict's ``"class"`` names, if it may be used (module docstring)."""
+    if not isinstance(spec, str) or spec.count(":") != 1 or "" in spec.split(":"):
+        raise ValueError(f"a policy dict needs a built-in 'kind' ({', '.join(sorted(_KINDS))}) "
+                         f"or 'class': 'module.path:Name', got class {spec!r}")  # fmt: skip
+    cls = _LOADED.get(spec)
+    if cls is None:
+        if not (trust_code or _installed(spec)):
+            raise ValueError(
+                f"policy class {spec!r} refused: a policy read from data may name only a "
+                f"built-in kind ({', '.join(sorted(_KINDS))}), a class already imported by "
+                f"your code, or an installed entry point of {POLICY_ENTRY_POINT_GROUP!r}; "
+                f"to import module {spec.partition(':')[0]!r} anyway, pass trust_code=True "
+                "(CLI: --trust-code), only if you trust the file it came from"
+            )
+        cls = _import_class(spec)  # type: ignore[assignment]
+    if not (isinstance(cls, type) and issubclass(cls, GainPolicy)):
+        raise ValueError(f"policy class {spec!r} is not a GainPolicy subclass")
+    return cls
+
+
+def policy_from_dict(d: dict[str, Any], *, trust_code: bool | None = None) -> GainPolicy:
+    """The policy a :meth:`GainPolicy.to_dict` described: a built-in ``kind``, or an
+    outside ``"class": "module.path:Name"`` (then that class's ``from_dict``).
+
+    An outside class must already be defined in this process or be declared by an
+    installed package (entry points ``ilc_gym.policies``, or the module of an
+    ``ilc_gym.tuners`` one); any other is refused with a ``ValueError`` before anything
+    is imported, unless ``trust_code`` is True. ``trust_code`` None: the setting of the
+    enclosing ``trusting_code()`` block (CLI: ``--trust-code``), else False.
+    """
     if not isinstance(d, dict):
         raise ValueError(f"a policy is described by a dict, got {type(d).__name__}")
     if "kind" in d:
         if d["kind"] not in _KINDS:
             raise ValueError(f"policy kind {d['kind']!r} is not one of {sorted(_KINDS)}")
         return _KINDS[d["kind"]].from_dict(d)
-    spec = d.get("class")
-    if not isinstance(spec, str) or ":" not in spec:
-        raise ValueError("a policy dict needs a built-in 'kind' or 'class': 'module.path:Name'")
-    module, _, name = spec.partition(":")
-    cls = getattr(importlib.import_module(module), name)
-    if not (isinstance(cls, type) and issubclass(cls, GainPolicy)):
-        raise ValueError(f"{spec!r} is not a GainPolicy subclass")
-    return cls.from_dict(d)
+    trust = code_trusted() if trust_code is None else bool(trust_code)
+    return _policy_class(d.get("class"), trust).from_dict(d)
 
 
 def as_policy(obj: object) -> GainPolicy:
