@@ -38,7 +38,7 @@ from agents.study import stats
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out, write_json_atomic
 from agents.study.sequential import BEST_CONSTANTS, SequentialConfig
 from ilc_gym.common.cli import Parser, UsageError
-from ilc_gym.common.folder import command_locks
+from ilc_gym.common.folder import atomic_write_text, command_locks
 
 __all__ = ["ABLATION", "ALGOS", "TASKS", "main", "pieces", "run_piece", "summarize"]
 
@@ -140,13 +140,44 @@ def pieces(
     return first + abl + rest
 
 
+#: the headroom study's per-draw oracles on the same held-out episodes (draw-major)
+HEADROOM = Path("experiments/results/headroom_digital/headroom.json")
+
+
 def _rivals(task: str) -> dict[str, np.ndarray]:
-    """The best constants' and the switch rule's test-set returns (sequential study)."""
+    """The best constants' and the switch rule's test-set returns (sequential study);
+    on the robot family also the per-draw oracles' (headroom study), whose robust
+    constants are the same episodes as the best constants' (checked to 1e-6)."""
     out = {}
     for m in RIVALS:
         d = json.loads((SEQUENTIAL_JOBS / f"eval__{task}__{m}.json").read_text())
         out[m] = np.asarray(d["data"]["returns"], dtype=np.float64)
+    if task == "family":
+        evals = json.loads(HEADROOM.read_text())["evals"]
+        robust = np.array([x for e in evals for x in e["returns"]["robust"]])
+        if not np.allclose(robust, out["best-constants"], rtol=0, atol=1e-6):
+            raise ValueError(f"{HEADROOM} was judged on other episodes than the sequential study")
+        out["oracle"] = np.array([x for e in evals for x in e["returns"]["oracle"]])
     return out
+
+
+def headroom_share(runs: list[dict[str, Any]], robust: np.ndarray, oracle: np.ndarray) -> dict:
+    """The share of the headroom from the robust constants to the per-draw oracles that
+    the runs capture: mean(RL - robust) / mean(oracle - robust) over the held-out
+    episodes, per training seed; their mean with a 95 % bootstrap interval that
+    resamples training seeds and, within each, the held-out draws (episodes)."""
+    gap = oracle - robust
+    a = np.array([np.asarray(r["returns"]) - robust for r in runs])  # (seeds, episodes)
+    per = a.mean(axis=1) / gap.mean()
+    rng = np.random.default_rng(0)
+    reps = []
+    for _ in range(2000):
+        si = rng.integers(0, a.shape[0], a.shape[0])
+        ei = rng.integers(0, a.shape[1], a.shape[1])
+        reps.append(a[np.ix_(si, ei)].mean() / gap[ei].mean())
+    lo, hi = np.quantile(reps, [0.025, 0.975])
+    return {"headroom": float(gap.mean()), "per_seed": per.tolist(), "share": float(per.mean()),
+            "ci95": [float(lo), float(hi)]}  # fmt: skip
 
 
 def _paired(runs: list[dict[str, Any]], ref: np.ndarray) -> dict[str, Any]:
@@ -183,6 +214,9 @@ def summarize(records: dict[str, dict[str, Any]]) -> dict[str, Any]:
         for m, ref in rivals.items():
             row[f"vs_{m}"] = _paired(runs, ref)
             row[f"{m}_mean"] = float(ref.mean())
+        if "oracle" in rivals:
+            row["headroom_share"] = headroom_share(runs, rivals["best-constants"],
+                                                   rivals["oracle"])  # fmt: skip
         out.setdefault(task, {})[name] = row
     return out
 
@@ -203,8 +237,49 @@ def render(summary: dict[str, Any]) -> str:
                 f"| {vb['mean']:+.3f} ± {vb['se_seeds']:.3f} | {vs['mean']:+.3f} ± "
                 f"{vs['se_seeds']:.3f} |"
             )
+        shares = {n: r["headroom_share"] for n, r in rows.items() if "headroom_share" in r}
+        if shares:
+            h = next(iter(shares.values()))["headroom"]
+            lines += ["", f"Share of the headroom from the robust constants to the per-draw "
+                      f"oracles ({h:+.2f}) captured:", ""]  # fmt: skip
+            for n, sh in shares.items():
+                lines.append(f"- {n}: {sh['share']:+.2f} [{sh['ci95'][0]:+.2f}, "
+                             f"{sh['ci95'][1]:+.2f}]")  # fmt: skip
         lines.append("")
     return "\n".join(lines)
+
+
+def plot(records: dict[str, dict[str, Any]], path: Path) -> None:
+    """Validation curves of the zoo runs: mean validation return against training steps,
+    one panel per task, one line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for k, r in sorted(records.items()) if not k.startswith("ablation__")
+            and r.get("validation_curve")]  # fmt: skip
+    tasks = [t for t in TASKS if any(r["task"] == t for r in runs)]
+    if not tasks:
+        return
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
+    colors = {"ppo": "tab:blue", "sac": "tab:orange", "td3": "tab:green"}
+    for ax, task in zip(axes[0], tasks, strict=True):
+        seen = set()
+        for r in (r for r in runs if r["task"] == task):
+            c = r["validation_curve"]
+            label = None if r["algo"] in seen else f"{r['algo']}-zoo"
+            seen.add(r["algo"])
+            ax.plot([p["train_steps"] for p in c], [p["validation_mean"] for p in c],
+                    color=colors[r["algo"]], alpha=0.7, label=label)  # fmt: skip
+        ax.set_title(task)
+        ax.set_xlabel("training steps (trials)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("validation mean return")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -220,6 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ablation-seeds", type=int, default=2, help="0: no ablation")
     p.add_argument("--workers", type=int, default=2, help="runs side by side (processes)")
     p.add_argument("--only", nargs="*", default=None, help="run only these piece keys")
+    p.add_argument("--report", action="store_true",
+                   help="run nothing: write the report of the runs done so far")  # fmt: skip
     args = p.parse_args(argv)
     for opt in ("seeds", "workers", "ppo_timesteps", "offpolicy_timesteps", "ablation_timesteps"):
         if not 1 <= getattr(args, opt) <= 10**7:
@@ -239,13 +316,15 @@ def main(argv: list[str] | None = None) -> int:
     with command_locks():
         prepare_out(out, config, overwrite=False)
         store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
+        if args.only is not None and args.report:
+            raise UsageError("--only runs pieces and --report runs none: give one of them")
         if args.only is not None:
             todo = [p for p in todo if p["key"] in set(args.only)]
-        left = [p for p in todo if not store.done(p["key"])]
+        left = [] if args.report else [p for p in todo if not store.done(p["key"])]
         print(f"rl-study: {len(todo) - len(left)} of {len(todo)} runs done before; "
               f"{len(left)} to run on {args.workers} workers", file=sys.stderr)  # fmt: skip
         t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        with ProcessPoolExecutor(max_workers=max(1, min(args.workers, len(left)))) as pool:
             futs = {pool.submit(run_piece, {**p, "out": str(out)}): p for p in left}
             for i, f in enumerate(as_completed(futs), 1):
                 p = futs[f]
@@ -257,7 +336,8 @@ def main(argv: list[str] | None = None) -> int:
         records = {p["key"]: store.load(p["key"]) for p in todo if store.done(p["key"])}
         summary = summarize(records)
         write_json_atomic(out / "rl_study.json", {"config": config, "summary": summary})
-        (out / "rl_study.md").write_text(render(summary))
+        atomic_write_text(out / "rl_study.md", render(summary))
+        plot(records, out / "rl_study.png")
     return 0
 
 
