@@ -155,22 +155,24 @@ def test_a_resumed_tune_folder_imports_no_module_its_result_names(hostile, capsy
     doc = json.loads(path.read_text())
     inner = doc["data"] if isinstance(doc.get("data"), dict) else doc
     inner["policy"] = {"class": "evil_tune:P"}
-    if "sha256" in doc and inner is not doc:  # a forger recomputes an unkeyed checksum
-        doc["sha256"] = hashlib.sha256(json.dumps(inner, sort_keys=True).encode()).hexdigest()
+    if {"job", "sha256", "data"} <= set(doc):  # a forger recomputes an unkeyed checksum
+        blob = json.dumps({"job": doc["job"], "data": inner}, sort_keys=True,
+                          separators=(",", ":"))  # fmt: skip
+        doc["sha256"] = hashlib.sha256(blob.encode()).hexdigest()
     path.write_text(json.dumps(doc))
     _module(out, "evil_tune", marker)
-    monkeypatch_path = str(out)
-    sys.path.insert(0, monkeypatch_path)
+    sys.path.insert(0, str(out))  # the folder is importable, as when Python starts in it
     try:
         capsys.readouterr()
         rc = main(argv)
     finally:
-        sys.path.remove(monkeypatch_path)
+        sys.path.remove(str(out))
     err = capsys.readouterr().err
     assert not marker.exists() and "evil_tune" not in sys.modules
-    assert rc in (0, 2), err  # refused in one line, or the edited file set aside and redone
-    if rc == 2:
-        assert "refused" in _one_line(err) or "damaged" in err
+    if (out / "rejected").exists():  # the forgery was caught as an edit: set aside, redone
+        assert rc == 0, err
+    else:  # the forged file was read: its policy class is refused in one line
+        assert rc == 2 and "'evil_tune:P' refused" in _one_line(err)
 
 
 # -- models: only from inside the folder, with their recorded sha256 ---------------------

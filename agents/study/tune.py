@@ -29,6 +29,7 @@ from agents.study.options import (
 )
 from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import METHODS, RL_METHODS, file_key, method_type, run_tuner
+from agents.tuners.policies import TRUST_CODE_HELP, trusting_code
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
 
@@ -63,6 +64,7 @@ def _main(argv: list[str]) -> int:
         "(view with: tensorboard --logdir DIR)",
     )  # fmt: skip
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    p.add_argument("--trust-code", action="store_true", help=TRUST_CODE_HELP)
     add_env_arguments(p)
     args = p.parse_args(argv)
     if args.budget < 1:
@@ -114,8 +116,9 @@ def _main(argv: list[str]) -> int:
         # goes to timing.json), so a resumed run's file equals an uninterrupted run's
         atomic_write_text(path, json.dumps(res.to_dict(include_wall_time=False), indent=1))
         atomic_write_text(out / "timing.json", json.dumps({"wall_time": res.wall_time}) + "\n")
-    ev = evaluate(res, env_kwargs)  # one display episode (reset seed 0)
-    v = judge(res, env_kwargs)  # the verdict: the task's test set
+    with trusting_code(args.trust_code):  # a stored policy naming a class: docs/security.md
+        ev = evaluate(res, env_kwargs)  # one display episode (reset seed 0)
+        v = judge(res, env_kwargs)  # the verdict: the task's test set
     g = ev["gains"] if not res.is_schedule else ev["gains"][-1]
     print(f"{res.method} seed {args.seed}: gains {[round(x, 4) for x in g]}"
           f"{' (last of schedule)' if res.is_schedule else ''}; test-set return "
