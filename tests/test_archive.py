@@ -21,7 +21,7 @@ import pytest
 
 import agents
 from agents.study import archive, leaderboard
-from agents.study.jobstore import JobStore, read_job_file
+from agents.study.jobstore import JobStore, read_job_file, write_checked
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "archive.md").read_text()
@@ -171,8 +171,11 @@ def test_a_damaged_or_off_schema_run_is_refused_naming_the_file(tmp_path):
     with pytest.raises(ValueError, match=r"grid__b1000__s1\.json fails its checksum"):
         agents.load_runs(folder)
     bare = read_job_file(RESULTS / "ladder_digital" / "jobs" / "grid__b1000__s1.json")[0]
+    path.write_text(json.dumps(bare))  # the older layout, without a checksum: refused
+    with pytest.raises(ValueError, match=r"grid__b1000__s1\.json is in the older layout"):
+        agents.load_runs(folder)
     del bare["curve"]
-    path.write_text(json.dumps(bare))
+    write_checked(path, {"key": path.stem}, bare)
     with pytest.raises(ValueError, match=r"grid__b1000__s1\.json: run has no field 'curve'"):
         agents.load_runs(folder)
     # reading sets nothing aside (no jobs/rejected/): that is a resume's job

@@ -21,6 +21,7 @@ import pytest
 pytest.importorskip("optuna")
 
 from agents.study.compare import main as compare_main
+from agents.study.jobstore import read_job_file
 from agents.tuners.optuna_tuner import OptunaTuner, StudyBusy
 
 #: these tests run on the fast continuous task (the CLI default is the digital one)
@@ -186,7 +187,7 @@ def test_a_killed_tune_reruns_its_search_and_the_budget_holds(tmp_path):
     # the unfinished search ran again from its start (its sampler state is not in the
     # study, so continuing it would be another search than an uninterrupted run)
     assert _trials(db) == {"COMPLETE": 30}  # budget 300 / horizon 10
-    res = json.loads((out / "optuna-tpe__seed0.json").read_text())
+    res = read_job_file(out / "optuna-tpe__seed0.json")[0]
     assert res["trials_spent"] == 300 and len(res["log"]) == 30
 
 
@@ -225,7 +226,7 @@ def test_two_concurrent_tunes_on_one_sqlite_storage_never_lose_trials(tmp_path):
     assert _trials(tmp_path / "shared.db") == {"COMPLETE": 20}
     for i, code in enumerate(codes):
         if code == 0:
-            res = json.loads((tmp_path / f"out{i}" / "optuna-tpe__seed0.json").read_text())
+            res = read_job_file(tmp_path / f"out{i}" / "optuna-tpe__seed0.json")[0]
             assert res["trials_spent"] == 200 and len(res["log"]) == 20
 
 
@@ -271,7 +272,7 @@ def test_an_interrupted_tune_stops_in_one_line_and_resumes_within_its_budget(tmp
     assert resumed.returncode == 0, resumed.stderr
     after = _trials(db)
     assert after.get("COMPLETE", 0) + after.get("FAIL", 0) == 30
-    assert json.loads((out / "optuna-tpe__seed1.json").read_text())["trials_spent"] == 300
+    assert read_job_file(out / "optuna-tpe__seed1.json")[0]["trials_spent"] == 300
 
 
 def test_ctrl_c_inside_optuna_finishes_the_trial_then_stops_and_a_second_one_aborts(

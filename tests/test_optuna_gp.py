@@ -12,6 +12,7 @@ import pytest
 optuna = pytest.importorskip("optuna")
 pytest.importorskip("torch")
 
+from agents.study.jobstore import read_job_file  # noqa: E402
 from agents.study.tune import main as tune_main  # noqa: E402
 from agents.tuners.optuna_tuner import OptunaTuner  # noqa: E402
 
@@ -57,7 +58,7 @@ def test_tune_optuna_gp_smoke_on_tt3000(tmp_path, capsys):
     argv = ["--method", "optuna-gp", "--budget", "120", "--seed", "0", "--out", str(tmp_path),
             *V0, "--env-kwargs", kw]  # fmt: skip
     assert tune_main(argv) == 0
-    res = json.loads((tmp_path / "optuna-gp__seed0.json").read_text())
+    res = read_job_file(tmp_path / "optuna-gp__seed0.json")[0]  # a checked file
     assert res["method"] == "optuna-gp"
     assert res["trials_spent"] == res["budget"] == 120
     assert res["extra"]["n_optuna_trials"] == 12

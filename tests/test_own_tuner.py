@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.study.jobstore import read_job_file
 from agents.tuners.grid import GridTuner
 from agents.tuners.methods import check_method, run_tuner
 from agents.tuners.plugins import BudgetSpent, Task, load_tuner
@@ -169,7 +170,7 @@ def test_tune_and_compare_run_the_installed_tuner(installed, tmp_path):
     p = _cli(installed, "tune", "--method", "random-search", "--budget", "40", "--out",
              str(tmp_path / "tune"), *CLI_ENV)  # fmt: skip
     assert "trials 40/40" in p.stdout
-    assert json.loads((tmp_path / "tune" / "random-search__seed0.json").read_text())[
+    assert read_job_file(tmp_path / "tune" / "random-search__seed0.json")[0][
         "trials_spent"] == 40  # fmt: skip
     out = tmp_path / "compare"
     _cli(installed, "compare", "--methods", "random-search", "ilc_gym_random_tuner:RandomSearch",

@@ -165,7 +165,7 @@ def test_a_damaged_job_file_is_set_aside_and_rerun(kind, tmp_path, capsys, refer
     assert json.loads(victim.read_text())["format"] == JOB_FORMAT  # rerun, written anew
 
 
-def test_a_job_file_records_what_it_is_and_an_old_one_without_checksum_still_resumes(
+def test_a_job_file_records_what_it_is_and_an_old_one_without_checksum_is_rescored(
     tmp_path, capsys, reference
 ):
     d = json.loads((reference / "jobs" / "grid__seed1.json").read_text())
@@ -175,11 +175,14 @@ def test_a_job_file_records_what_it_is_and_an_old_one_without_checksum_still_res
     assert len(d["sha256"]) == 64 and d["version"]
     out = tmp_path / "cmp"
     shutil.copytree(reference, out)
-    for f in (out / "jobs").glob("*.json"):  # the files as written before the checks
+    old = sorted((out / "jobs").glob("*.json"))
+    for f in old:  # the files as written before the checks: not trusted, so re-scored
         f.write_text(json.dumps(json.loads(f.read_text())["data"], indent=1))
     assert compare_main([*ARGS, "--out", str(out)]) == 0
-    assert "warning" not in capsys.readouterr().err
-    assert not (out / "jobs" / "rejected").exists()
+    warnings = [w for w in capsys.readouterr().err.splitlines() if w.startswith("warning")]
+    assert len(warnings) == len(old) and all("older layout" in w for w in warnings)
+    assert len(list((out / "jobs" / "rejected").glob("*.json"))) == len(old)
+    assert all(json.loads(f.read_text())["format"] == JOB_FORMAT for f in old)  # migrated
     for name in DETERMINISTIC:
         assert (out / name).read_bytes() == (reference / name).read_bytes()
 
@@ -194,7 +197,7 @@ def _committed(command: str) -> list[Path]:
 
 @pytest.mark.parametrize("command", ["compare", "ladder", "headroom"])
 def test_the_committed_results_folders_still_resume(command):
-    """Their job files predate the checks: each is accepted as it is (not rewritten)."""
+    """Their job files are checked ones, each of its job (a resume redoes none)."""
     folders = _committed(command)
     if not folders:
         pytest.skip(f"no committed {command} folder")
@@ -333,7 +336,7 @@ def test_sensitivity_takes_the_lock_and_overwrite_lets_it_in(tmp_path, capsys, r
 def test_a_full_disk_or_a_read_only_folder_names_the_file_and_the_option(
     code, words, tmp_path, monkeypatch, capsys
 ):
-    def replace(src, dst):
+    def replace(src, dst, **_dir_fds):
         raise OSError(code, os.strerror(code), str(dst))
 
     monkeypatch.setattr(folder.os, "replace", replace)

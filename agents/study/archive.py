@@ -6,9 +6,11 @@ fields and types are :data:`RUN_FIELDS` (and, where present, :data:`OPTIONAL_FIE
 an absent ``stopped`` or ``unrefereed_trials`` reads as :data:`OPTIONAL_DEFAULTS`; a
 ``test`` verdict is checked to be whole and consistent),
 version :data:`RUN_SCHEMA_VERSION`; ``docs/archive.md`` says what each field means. A
-job file holds the record either bare (the committed baselines, written before job
-files were checked) or inside a checked ``ilc-gym-job/1`` file
-(:func:`agents.study.jobstore.read_job_file`); :func:`load_runs` reads both.
+job file holds the record inside a checked ``ilc-gym-job/1`` file
+(:func:`agents.study.jobstore.read_job_file`); a file of the older layout without a
+checksum is refused, naming it. Every number of a run must be finite (a NaN or an
+infinity is refused: :class:`NonFinite`) and every count in range (a budget >= 1, a
+seed, trials spent and unrefereed trials >= 0).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.study.jobstore import read_job_file
+from ilc_gym.common.folder import read_text_nofollow
 
 __all__ = [
     "COMPARES",
@@ -29,6 +32,7 @@ __all__ = [
     "RESULTS",
     "RUN_FIELDS",
     "RUN_SCHEMA_VERSION",
+    "NonFinite",
     "check_run",
     "load_runs",
 ]
@@ -86,11 +90,27 @@ def _is(value: Any, kind: str) -> bool:
     raise ValueError(f"unknown type {kind!r}")
 
 
+class NonFinite(ValueError):
+    """A run holds a NaN or an infinity where a number is due (:func:`check_run`)."""
+
+
+#: field -> the smallest value it may have
+_AT_LEAST = {"budget": 1, "seed": 0, "trials_spent": 0, "budget_of_result": 1,
+             "unrefereed_trials": 0}  # fmt: skip
+
+
+def _finite(name: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise NonFinite(f"run field {name!r} is not finite: {value!r}")
+
+
 def check_run(record: Any) -> dict[str, Any]:
     """``record`` if it is a run of schema :data:`RUN_SCHEMA_VERSION`, else ValueError
     naming the first field that is missing, unknown or of another type; also refused:
-    a best-so-far ``curve`` whose trials decrease, whose score does not rise at every
-    point, or that goes past ``trials_spent``."""
+    a count out of range (a ``budget`` below 1, a negative ``seed``, ...), a best-so-far
+    ``curve`` whose trials decrease, whose score does not rise at every point, or that
+    goes past ``trials_spent``, and (:class:`NonFinite`, a ValueError) a NaN or an
+    infinity in any number of the run or its test verdict."""
     if not isinstance(record, dict):
         raise ValueError(f"a run is a JSON object, got {type(record).__name__}")
     for name, kind in {**RUN_FIELDS, **OPTIONAL_FIELDS}.items():
@@ -102,6 +122,15 @@ def check_run(record: Any) -> dict[str, Any]:
     unknown = set(record) - set(RUN_FIELDS) - set(OPTIONAL_FIELDS)
     if unknown:
         raise ValueError(f"run has fields outside schema {RUN_SCHEMA_VERSION}: {sorted(unknown)}")
+    for name, low in _AT_LEAST.items():
+        if name in record and record[name] < low:
+            raise ValueError(f"run field {name!r} must be >= {low}, got {record[name]}")
+    if not record["method"].strip():
+        raise ValueError("run field 'method' is empty")
+    for name in ("episode_return", "final_e_max", "peak_e_max"):
+        _finite(name, record[name])
+    if not all(math.isfinite(p[1]) for p in record["curve"]):
+        raise NonFinite(f"run field 'curve' holds a score that is not finite: {record['curve']}")
     curve = record["curve"]
     for (t0, s0), (t1, s1) in itertools.pairwise(curve):
         if t1 < t0 or not s1 > s0:
@@ -109,7 +138,7 @@ def check_run(record: Any) -> dict[str, Any]:
     if curve and curve[-1][0] > record["trials_spent"]:
         raise ValueError(f"curve goes past trials_spent {record['trials_spent']}: {curve}")
     if not all(math.isfinite(g) for g in record["gains"]):
-        raise ValueError(f"gains are not finite: {record['gains']}")
+        raise NonFinite(f"gains are not finite: {record['gains']}")
     if "test" in record:
         _check_verdict(record["test"])
     return record
@@ -128,8 +157,18 @@ def _check_verdict(v: dict[str, Any]) -> None:
     if set(v) != keys:
         raise ValueError(f"run field 'test' has the fields {sorted(v)}, not {sorted(keys)}")
     r = v["returns"]
-    if not (isinstance(r, list) and r and all(_is(x, "float") and math.isfinite(x) for x in r)):
-        raise ValueError("run field 'test' holds returns that are not finite numbers")
+    if not (isinstance(r, list) and r and all(_is(x, "float") for x in r)):
+        raise ValueError("run field 'test' holds returns that are not numbers")
+    if not all(math.isfinite(x) for x in r):
+        raise NonFinite("run field 'test' holds returns that are not finite")
+    for name in ("mean", "se", "iqm"):
+        if not _is(v[name], "float"):
+            raise ValueError(f"run field 'test' has a {name} that is not a float: {v[name]!r}")
+        if not math.isfinite(v[name]):
+            raise NonFinite(f"run field 'test' has a {name} that is not finite: {v[name]!r}")
+    if not (_is(v["n"], "int") and _is(v["diverged"], "int") and 0 <= v["diverged"] <= v["n"]):
+        raise ValueError(f"run field 'test' has counts out of range: n {v['n']!r}, "
+                         f"diverged {v['diverged']!r}")  # fmt: skip
     if v["n"] != len(r) or not math.isclose(v["mean"], math.fsum(r) / len(r), rel_tol=1e-9,
                                             abs_tol=1e-12):  # fmt: skip
         raise ValueError(f"run field 'test' is inconsistent: n {v['n']}, mean {v['mean']}, "
@@ -140,12 +179,19 @@ def load_runs(folder: str | Path) -> list[dict[str, Any]]:
     """Every run of the ladder folder ``folder`` (``jobs/*.json``, in file-name order),
     each checked against the run schema (:func:`agents.study.archive.check_run`).
 
-    ValueError, naming the file, for a folder that is not a ladder's, a damaged job file
-    or a run off the schema. The runs' task is ``folder/command.json``'s ``env_kwargs``.
+    ValueError, naming the file, for a folder that is not a ladder's, a damaged job file,
+    one of the older layout without a checksum, or a run off the schema (a NaN or an
+    infinity included: :class:`NonFinite`). The runs' task is ``folder/command.json``'s
+    ``env_kwargs``. The checksums show damage, not forgery (they have no key):
+    ``ilc-gym leaderboard`` re-referees the answers it ranks.
     """
     folder = Path(folder)
     cmd = folder / "command.json"
-    if not cmd.is_file() or json.loads(cmd.read_text()).get("command") != "ladder":
+    try:
+        config = json.loads(read_text_nofollow(cmd)) if cmd.is_file() else None
+    except (OSError, ValueError):
+        config = None
+    if not isinstance(config, dict) or config.get("command") != "ladder":
         raise ValueError(f"{folder} is not an ilc-gym ladder folder (see its command.json)")
     runs = []
     for path in sorted((folder / "jobs").glob("*.json")):

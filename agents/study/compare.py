@@ -83,7 +83,7 @@ from agents.tuners.hyperparams import tuned_algo
 from agents.tuners.methods import RL_METHODS, SEQUENTIAL_METHODS, file_key, method_type
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
-from ilc_gym.common.folder import check_not_owned, lock_folder
+from ilc_gym.common.folder import check_not_owned, lock_folder, save_figure
 
 __all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
            "run_comparison"]  # fmt: skip
@@ -342,7 +342,7 @@ def _plots(rows: list[dict[str, Any]], methods: list[str], out: Path, budget: in
         ax.set_visible(False)
     axes[0, 0].set_ylabel("e_l^max [rad]")
     fig.tight_layout()
-    fig.savefig(out / "e_max_vs_trial.png", dpi=110)
+    save_figure(fig, out / "e_max_vs_trial.png", dpi=110)
     plt.close(fig)
 
     grid = np.linspace(0, budget, 201)
@@ -366,7 +366,7 @@ def _plots(rows: list[dict[str, Any]], methods: list[str], out: Path, budget: in
     ax.grid(True, alpha=0.3)
     fig.legend(*ax.get_legend_handles_labels(), loc="center right", fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.8, 1))
-    fig.savefig(out / "best_so_far.png", dpi=110)
+    save_figure(fig, out / "best_so_far.png", dpi=110)
     plt.close(fig)
 
 

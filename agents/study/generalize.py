@@ -30,6 +30,7 @@ Spread 0 ("nominal", one draw = the tuned-on model) is the reference row.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import sys
 from pathlib import Path
@@ -40,6 +41,7 @@ from tqdm import tqdm
 
 from agents.tuners.budget import make_vec, replay, summary
 from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
+from ilc_gym.common.folder import atomic_write_text, save_figure
 from ilc_gym.physics.mismatch import HELDOUT_SEED
 
 __all__ = [
@@ -273,13 +275,16 @@ def write_generalization(
     """Write ``generalization.{json,csv,md,png}`` under ``out``; return (table, summary)."""
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(runs)
-    (out / "generalization.json").write_text(
-        json.dumps({"config": meta, "summary": summary, "runs": runs}, indent=1)
+    # every file through ilc_gym.common.folder: written whole, through no link
+    atomic_write_text(
+        out / "generalization.json",
+        json.dumps({"config": meta, "summary": summary, "runs": runs}, indent=1),
     )
-    with open(out / "generalization.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(summary[0]))
-        w.writeheader()
-        w.writerows(summary)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(summary[0]))
+    w.writeheader()
+    w.writerows(summary)
+    atomic_write_text(out / "generalization.csv", buf.getvalue())
     lines = [
         f"Gains tuned on the nominal model, replayed on {meta['n_draws']} held-out "
         f"mismatch draws per spread (model parameters x (1 + spread U(-1, 1)), seed "
@@ -303,7 +308,7 @@ def write_generalization(
             f"| {r['episode_return_mean']:.4g} ± {r['episode_return_std']:.4g} |"
         )
     table = "\n".join(lines) + "\n"
-    (out / "generalization.md").write_text(table)
+    atomic_write_text(out / "generalization.md", table)
     _box_plot(runs, out / "generalization.png")
     return table, summary
 
@@ -335,7 +340,7 @@ def _box_plot(runs: list[dict[str, Any]], path: Path) -> None:
     axes[0, 0].set_ylabel("final e^max on held-out models [rad]")
     fig.suptitle("whiskers: min to max over seeds x draws", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

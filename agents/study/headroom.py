@@ -57,7 +57,7 @@ from agents.tuners.policies import TRUST_CODE_HELP
 from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError
-from ilc_gym.common.folder import command_locks
+from ilc_gym.common.folder import atomic_write_text, command_locks
 from ilc_gym.envs.splits import FAMILY_TEST_DRAWS, FAMILY_TEST_SEEDS
 
 __all__ = [
@@ -529,7 +529,7 @@ def _main(argv: list[str] | None = None) -> int:
     # every number, so another value is another study
     manifest = {k: v for k, v in asdict(cfg).items() if k != "meta_methods"}
     prepare_out(out, {"command": "headroom", **manifest}, overwrite=args.overwrite)
-    (out / "command.txt").write_text("ilc-gym headroom " + shlex.join(argv) + "\n")
+    atomic_write_text(out / "command.txt", "ilc-gym headroom " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     evals = run_study(cfg, out, trust_code=args.trust_code)
     wall = time.perf_counter() - t0

@@ -15,15 +15,15 @@ method's mean return, when the study is scored as the robot family's references 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.study import scores
-from agents.study.jobstore import JobStore, atomic_write_text, write_json_atomic
+from agents.study.jobstore import JobStore, atomic_write_text, read_job_file, write_json_atomic
 from agents.study.stats import iqm, mean, performance_profile, stratified_bootstrap_ci
+from ilc_gym.common.folder import save_figure
 
 __all__ = ["score_task", "share_ci", "summarize", "write_outputs"]
 
@@ -214,7 +214,7 @@ def _plot(s: dict[str, Any], evals: list[dict[str, Any]], out: Path) -> None:
     ax2.legend(fontsize=7)
     ax2.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "headroom.png", dpi=110)
+    save_figure(fig, out / "headroom.png", dpi=110)
     plt.close(fig)
 
 
@@ -227,7 +227,7 @@ def write_outputs(evals: list[dict[str, Any]], cfg: Any, out: Path, wall: float)
     s = summarize(evals, score_task(cfg))
     keep = ("heldout_index", "gains", "search_score", "n_candidates", "search_seeds")
     write_json_atomic(out / "oracle_gains.json", [{k: o[k] for k in keep} for o in oracles])
-    pieces = [json.loads(p.read_text()) for p in sorted((out / "jobs").glob("*.json"))]
+    pieces = [read_job_file(p)[0] for p in sorted((out / "jobs").glob("*.json"))]
     piece_wall = float(sum(p.get("piece_wall_time", 0.0) for p in pieces))
     write_json_atomic(out / "headroom.json", {
         "config": asdict(cfg), "wall_time_this_run": wall, "wall_time_pieces": piece_wall,

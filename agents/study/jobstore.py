@@ -12,7 +12,20 @@ Every resumable command (``ilc-gym tune``, ``compare``, ``ladder``, ``headroom``
   SIGKILL leaves either its finished result or nothing.
 - :class:`JobStore` holds a long study's independent jobs, one ``<root>/<key>.json``
   per finished job, written atomically; a rerun with the same root skips every job
-  whose file exists (:meth:`JobStore.run`).
+  whose file exists and passes its checks (:meth:`JobStore.run`).
+- Every write goes through :mod:`ilc_gym.common.folder`, which follows no link inside
+  the folder (``jobs/``, ``jobs/rejected/``, the outputs, the lock; see
+  :func:`ilc_gym.common.folder.check_no_links`).
+
+**Older unchecked job files are refused, and so migrated by re-scoring.** A job file in
+the layout from before job files were checked (the bare result, no ``format`` and no
+sha256) can be edited without trace, so it is trusted nowhere: :class:`JobStore` sets
+it aside into ``rejected/`` with one line, like a damaged file, and the job runs again,
+its new result written checked (the migration is the re-scoring, once per file);
+:func:`read_job_file` (the readers: :func:`agents.load_runs`, ``ilc-gym leaderboard``)
+refuses it with one line naming the file. The committed results folders hold checked
+files only. A checksum without a key stops damage, not a forger: the leaderboard
+re-referees the answers it ranks (:mod:`agents.study.leaderboard`).
 - :func:`check_tuned_result` refuses a stored result of a ``-tuned`` RL method made
   with other hyperparameters than the committed ones.
 
@@ -23,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 import sys
@@ -38,6 +52,8 @@ from ilc_gym.common.folder import (
     atomic_write_text,
     lock_folder,
     owner_of,
+    read_text_nofollow,
+    safe_replace,
 )
 
 __all__ = [
@@ -47,14 +63,21 @@ __all__ = [
     "UsageError",
     "atomic_write_text",
     "check_out_dir",
+    "check_text",
     "check_tuned_result",
+    "load_checked",
     "prepare_out",
     "read_job_file",
+    "set_aside",
+    "write_checked",
     "write_json_atomic",
 ]
 
 #: the ``format`` of a checked job file (:class:`JobStore`)
 JOB_FORMAT = "ilc-gym-job/1"
+#: why a job file of the older layout (no ``format``, no checksum) is not used
+UNCHECKED = ("is in the older layout without a checksum (its numbers could be edited "
+             "without trace)")  # fmt: skip
 
 
 def check_out_dir(out: object, option: str = "--out") -> Path:
@@ -101,7 +124,7 @@ def prepare_out(
     contents = [c for c in out.iterdir()
                 if c.name != LOCK_NAME and not c.name.startswith(".ilc-gym.")]  # fmt: skip
     if contents:
-        old = manifest.read_text() if manifest.is_file() else None
+        old = read_text_nofollow(manifest) if manifest.is_file() else None
         if overwrite:
             _clear(out)
         elif old == text:
@@ -156,26 +179,92 @@ def _sha256(job: dict[str, Any], data: Any) -> str:
 
 
 def read_job_file(path: str | Path) -> tuple[Any, dict[str, Any] | None]:
-    """``(result, job)`` of one job file, whichever of its two layouts it has.
+    """``(result, job)`` of one checked job file (``format`` :data:`JOB_FORMAT`): its
+    ``data`` and ``job`` after its checksum is verified.
 
-    A checked file (``format`` :data:`JOB_FORMAT`) gives its ``data`` and ``job`` after
-    its checksum is verified; a file from before job files were checked (the bare
-    result, no ``format``) gives itself and None. Raises ValueError for a file that
-    does not parse, has another ``format`` or fails its checksum. Reading moves nothing
-    (:class:`JobStore` is what sets a bad file aside).
+    Raises ValueError, naming the file, for a file that is a link, does not parse, is in
+    the older layout without a checksum (:data:`UNCHECKED`: refused, see the module's
+    docstring), has another ``format`` or fails its checksum. Reading moves nothing
+    (:class:`JobStore` is what sets a bad file aside). The job tuple's second item is
+    never None (it was, for the older layout).
     """
-    text = Path(path).read_text()
+    try:
+        text = read_text_nofollow(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path} cannot be read ({exc})") from None
     try:
         d = json.loads(text)
     except ValueError as exc:
         raise ValueError(f"{path} does not parse ({exc})") from None
     if not (isinstance(d, dict) and "format" in d):
-        return d, None
+        raise ValueError(f"{path} {UNCHECKED}; rerun the command that wrote it")
     if d["format"] != JOB_FORMAT or not {"job", "data", "sha256"} <= set(d):
         raise ValueError(f"{path} is not a job file of format {JOB_FORMAT}")
     if d["sha256"] != _sha256(d["job"], d["data"]):
         raise ValueError(f"{path} fails its checksum (edited or damaged)")
     return d["data"], d["job"]
+
+
+def check_text(text: str, job: dict[str, Any]) -> tuple[Any, str | None]:
+    """``(data, None)`` if ``text`` is a checked file (:data:`JOB_FORMAT`) of ``job``
+    whose checksum holds, else ``(None, why not)``: it does not parse, is of another
+    format, fails its checksum, is another job's, or is in the older layout without a
+    checksum (:data:`UNCHECKED`)."""
+    try:
+        d = json.loads(text)
+    except ValueError as exc:
+        return None, f"does not parse ({exc})"
+    if not (isinstance(d, dict) and "format" in d):
+        return None, UNCHECKED
+    if d.get("format") != JOB_FORMAT or not {"job", "data", "sha256"} <= set(d):
+        return None, "is not a job file of this version"
+    if d["sha256"] != _sha256(d["job"], d["data"]):
+        return None, "fails its checksum (edited or damaged)"
+    if d["job"] != job:
+        return None, f"is another job's ({d['job']})"
+    return d["data"], None
+
+
+def load_checked(path: str | Path, job: dict[str, Any]) -> tuple[Any, str | None]:
+    """``(data, None)`` of the checked file ``path`` of ``job``; ``(None, None)`` if there
+    is none; ``(None, why not)`` if it cannot be read (a link is not read: ``O_NOFOLLOW``)
+    or fails :func:`check_text`. Moves nothing (:func:`set_aside` does)."""
+    if not os.path.lexists(path):
+        return None, None
+    try:
+        text = read_text_nofollow(path)
+    except (OSError, UnicodeDecodeError, UsageError) as exc:
+        return None, f"cannot be read ({exc})"
+    return check_text(text, json.loads(json.dumps(job)))
+
+
+def write_checked(path: str | Path, job: dict[str, Any], data: Any) -> Path:
+    """Write ``data`` as the checked file of ``job`` at ``path`` (atomically, through no
+    link): ``{"format", "job", "version", "sha256", "data"}``, the sha256 over the job and
+    the data (:class:`JobStore`'s layout, also ``ilc-gym tune``'s result file)."""
+    job = json.loads(json.dumps(job))
+    data = json.loads(json.dumps(data))
+    return write_json_atomic(path, {
+        "format": JOB_FORMAT, "job": job, "version": _version(),
+        "sha256": _sha256(job, data), "data": data,
+    })  # fmt: skip
+
+
+def set_aside(path: str | Path, why: str, what: str = "job file") -> Path:
+    """Move ``path`` (a file that failed its checks) into ``rejected/`` next to it, under
+    a name not taken yet, through no link (:func:`ilc_gym.common.folder.safe_replace`: a
+    link at ``path`` is moved as the link), with one line on stderr; returns where."""
+    src = Path(path)
+    dst_dir = src.parent / "rejected"
+    dst = dst_dir / src.name
+    i = 1
+    while os.path.lexists(dst):
+        dst = dst_dir / f"{src.stem}.{i}{src.suffix}"
+        i += 1
+    safe_replace(src, dst, root=src.parent)  # through no link: rejected/ is never followed
+    print(f"warning: {what} {src} {why}; moved it to {dst}, the job runs again",
+          file=sys.stderr)  # fmt: skip
+    return dst
 
 
 def _version() -> str:
@@ -195,24 +284,23 @@ class JobStore:
         {"format": "ilc-gym-job/1", "job": {...}, "version": "...", "sha256": "...",
          "data": <the result>}
 
-    On load, a file that does not parse, is not of this job or fails its checksum is
-    moved to ``<root>/rejected/`` with one line on stderr naming it, and the job counts
-    as not done (it is rerun). A file written before job files were checked (the bare
-    result, no ``format``) is accepted if ``legacy(key, data)`` (default: its
-    ``method``/``seed``/``budget`` fields, where present, agree with ``describe(key)``),
-    so committed results folders still resume; it is not rewritten.
+    On load, a file that is a link, does not parse, is not of this job, fails its
+    checksum or is in the older layout without one (:data:`UNCHECKED`) is moved to
+    ``<root>/rejected/`` with one line on stderr naming it, and the job counts as not
+    done: it runs again and its result is written checked (so an older file is migrated
+    by re-scoring it). The move and every write follow no link
+    (:func:`ilc_gym.common.folder.safe_replace`, :func:`~ilc_gym.common.folder.
+    atomic_write_text`).
     """
 
     def __init__(
         self,
         root: str | Path,
         describe: Callable[[str], dict[str, Any]] | None = None,
-        legacy: Callable[[str, Any], bool] | None = None,
     ) -> None:
         self.root = Path(root)
         describe = describe or (lambda key: {"key": key})
         self.describe = lambda key: json.loads(json.dumps(describe(key)))
-        self.legacy = legacy or self._legacy_ok
         self._cache: dict[str, Any] = {}
 
     def path(self, key: str) -> Path:
@@ -220,61 +308,25 @@ class JobStore:
             raise ValueError(f"job key must match {_KEY.pattern}, got {key!r}")
         return self.root / f"{key}.json"
 
-    def _legacy_ok(self, key: str, data: Any) -> bool:
-        if not isinstance(data, dict) or not data:
-            return False
-        job = self.describe(key)
-        return all(data[f] == job[f] for f in ("method", "seed", "budget")
-                   if f in data and f in job)  # fmt: skip
-
     def _check(self, key: str, text: str) -> tuple[Any, str | None]:
         """(result, None) if the file text is this job's, else (None, why not)."""
-        try:
-            d = json.loads(text)
-        except ValueError as exc:
-            return None, f"does not parse ({exc})"
-        if isinstance(d, dict) and "format" in d:
-            if d.get("format") != JOB_FORMAT or not {"job", "data", "sha256"} <= set(d):
-                return None, "is not a job file of this version"
-            if d["sha256"] != _sha256(d["job"], d["data"]):
-                return None, "fails its checksum (edited or damaged)"
-            if d["job"] != self.describe(key):
-                return None, f"is another job's ({d['job']})"
-            return d["data"], None
-        if not self.legacy(key, d):
-            return None, "is not this job's result"
-        return d, None
+        return check_text(text, self.describe(key))
 
     def _reject(self, key: str, why: str) -> None:
-        src = self.path(key)
-        dst_dir = self.root / "rejected"
-        dst_dir.mkdir(parents=True, exist_ok=True)
-        dst = dst_dir / src.name
-        i = 1
-        while dst.exists():
-            dst = dst_dir / f"{src.stem}.{i}.json"
-            i += 1
-        src.replace(dst)
-        print(f"warning: job file {src} {why}; moved it to {dst}, the job runs again",
-              file=sys.stderr)  # fmt: skip
+        set_aside(self.path(key), why)
 
     def exists(self, key: str) -> bool:
         """True if ``key`` has a file (not checked: for counting, e.g. after Ctrl-C)."""
-        return self.path(key).exists()
+        return os.path.lexists(self.path(key))
 
     def done(self, key: str) -> bool:
         """True if ``key`` has a valid file (one that is not is moved aside first)."""
         if key in self._cache:
             return True
         path = self.path(key)
-        if not path.exists():
+        if not os.path.lexists(path):
             return False
-        try:
-            text = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            self._reject(key, f"cannot be read ({exc})")
-            return False
-        data, why = self._check(key, text)
+        data, why = load_checked(path, self.describe(key))
         if why is not None:
             self._reject(key, why)
             return False
@@ -288,12 +340,8 @@ class JobStore:
 
     def save(self, key: str, result: Any) -> Path:
         data = json.loads(json.dumps(result))  # as it will be read back
-        job = self.describe(key)
         self._cache[key] = data
-        return write_json_atomic(self.path(key), {
-            "format": JOB_FORMAT, "job": job, "version": _version(),
-            "sha256": _sha256(job, data), "data": data,
-        })  # fmt: skip
+        return write_checked(self.path(key), self.describe(key), data)
 
     def run(self, key: str, job: Callable[[], Any]) -> tuple[Any, bool]:
         """``(result, ran)``: the stored result of ``key``, or ``job()`` run and stored."""

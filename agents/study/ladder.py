@@ -67,7 +67,7 @@ from agents.study.options import (
 from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import file_key, method_type, run_tuner
 from ilc_gym.common.cli import Parser, UsageError
-from ilc_gym.common.folder import command_locks
+from ilc_gym.common.folder import atomic_write_text, command_locks, save_figure
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -436,7 +436,7 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
             aware = t["budget_aware"] if t["budget_aware"] is not None else f"> {top}"
             lines.append(f"| {m} | {top} | {med} | {t['reached']}/{t['n_seeds']} | {aware} |")
     text = "\n".join(lines) + "\n"
-    (out / "ladder.md").write_text(text)
+    atomic_write_text(out / "ladder.md", text)  # through no link (ilc_gym.common.folder)
     _plot(records, s, cfg, out)
     return text
 
@@ -479,7 +479,7 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="center right", fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.86, 1))
-    fig.savefig(out / "ladder.png", dpi=110)
+    save_figure(fig, out / "ladder.png", dpi=110)
     plt.close(fig)
 
 
@@ -592,7 +592,7 @@ def _main(argv: list[str] | None = None) -> int:
                            "rl_overrides": cfg.rl_overrides}, overwrite=args.overwrite,
                 shard=shard)  # fmt: skip
     if not args.no_run and shard == (0, 1):  # the command that runs (or finishes) every job
-        (args.out / "command.txt").write_text("ilc-gym ladder " + shlex.join(argv) + "\n")
+        atomic_write_text(args.out / "command.txt", "ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     if args.no_run:
         store = job_store(cfg, args.out)

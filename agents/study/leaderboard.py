@@ -20,6 +20,26 @@ Writes to --out:
   target) pairs whose run at some budget up to x scored at least the target on the test
   set, against the trial budget x (log axis), up to each method's largest budget.
 
+**Re-checked, not trusted.** Every record is checked as :func:`agents.load_runs` checks
+it (:func:`agents.study.archive.check_run`): a record off the schema (a budget below 1,
+a field of another type, ...) refuses its folder with one line; a run holding a NaN or
+an infinity is dropped, and the notes name it. A folder's job files are checked ones
+(``ilc-gym-job/1``; one of the older layout without a checksum is refused). Because a
+checksum without a key cannot stop a forger, every run's final answer (its gains or
+its gain policy) is judged again on the task's test set
+(:func:`agents.tuners.evaluate.judge`; a few seconds per distinct answer on the digital
+task, answers shared by several runs are judged once) and the table uses that verdict:
+a run whose recorded verdict differs is marked (``†`` in its cell, ``"differs"`` in
+leaderboard.json) and named in the notes, so a table cannot be faked by editing numbers.
+The committed archive ships with this checkout (its verdicts are replayed by the
+project's tests) and is not re-refereed unless ``--recheck-archive``; ``--no-recheck``
+trusts the recorded verdicts of the folders given too, and the outputs say so.
+Re-refereeing checks the answer's score, not how it was found: a forged budget, seed or
+trial count cannot be detected without rerunning the tuner. Text from the folders
+(method and folder names) is escaped in leaderboard.md (Markdown and the HTML it
+renders to) and in the plot's legend. Nothing is written through a link
+(:mod:`ilc_gym.common.folder`): an ``--out`` holding one is refused.
+
 A method that appears in more than one folder of the same task is labelled with its
 folder name as well. A run that simulated trials outside its budget
 (``unrefereed_trials`` > 0: an env or a simulator of the tuner's own) is dropped, and
@@ -30,20 +50,30 @@ than was left stays (it is charged its whole budget) and the notes mark it.
 from __future__ import annotations
 
 import argparse
+import html
 import json
+import math
 import sys
+import time
 from collections import defaultdict
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.study import scores, stats
-from agents.study.archive import OPTIONAL_DEFAULTS, RUN_SCHEMA_VERSION, check_run
-from agents.study.jobstore import atomic_write_text, read_job_file, write_json_atomic
+from agents.study.archive import OPTIONAL_DEFAULTS, RUN_SCHEMA_VERSION, NonFinite, check_run
+from agents.study.jobstore import atomic_write_text, read_job_file
 from ilc_gym.common.cli import Parser, UsageError, guarded
+from ilc_gym.common.folder import check_no_links, read_text_nofollow, safe_mkdir, save_figure
 
-__all__ = ["ARCHIVE", "collect", "ecdf", "main", "table"]
+__all__ = ["ARCHIVE", "DIFFERS", "collect", "ecdf", "main", "md_escape", "recheck", "table"]
+
+#: the mark of a table cell holding a run whose recorded verdict the re-check refuted
+DIFFERS = "†"
+#: relative tolerance of the re-check (the referee gives the same bits, so this is slack)
+RECHECK_RTOL = 1e-9
 
 #: the committed baseline ladders (in a source checkout; absent from an installed wheel)
 ARCHIVE = tuple(
@@ -52,23 +82,103 @@ ARCHIVE = tuple(
 )
 
 
-def _records(folder: Path) -> list[dict[str, Any]]:
+def md_escape(text: object) -> str:
+    """``text`` safe in a Markdown table cell and in the HTML it renders to: HTML's
+    special characters as entities, Markdown's link, code, emphasis and table characters
+    backslash-escaped, line breaks as spaces."""
+    t = " ".join(str(text).splitlines())
+    t = html.escape(t.replace("\\", "\\\\"), quote=True)
+    for ch in "|`*[]":
+        t = t.replace(ch, "\\" + ch)
+    return t
+
+
+def _read_json(path: Path) -> Any:
+    """The JSON of ``path`` (read through no link), or UsageError naming it."""
+    try:
+        return json.loads(read_text_nofollow(path, "RUNS"))
+    except UsageError:
+        raise
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise UsageError("RUNS", f"{path} cannot be read as JSON ({exc})") from None
+
+
+def _checked(where: str, record: Any, notes: list[str]) -> dict[str, Any] | None:
+    """``record`` checked as :func:`agents.load_runs` does; None (and a note) for a run
+    holding a NaN or an infinity; UsageError naming ``where`` for one off the schema."""
+    try:
+        return check_run(record)
+    except NonFinite as exc:
+        notes.append(f"{where} dropped: {exc}")
+        return None
+    except ValueError as exc:
+        raise UsageError("RUNS", f"{where}: {exc}") from None
+
+
+def _records(folder: Path, notes: list[str]) -> list[dict[str, Any]]:
+    """The checked runs of ``folder``: its ``ladder.json`` records, else its job files."""
     if (folder / "ladder.json").is_file():
-        return json.loads((folder / "ladder.json").read_text())["records"]
+        doc = _read_json(folder / "ladder.json")
+        recs = doc.get("records") if isinstance(doc, dict) else None
+        if not isinstance(recs, list):
+            raise UsageError("RUNS", f"{folder}/ladder.json holds no list of records (not what "
+                             "ilc-gym ladder writes)")  # fmt: skip
+        if not recs:
+            notes.append(f"{folder}: its ladder.json holds no runs")
+        out = [_checked(f"{folder}/ladder.json record {i}", r, notes) for i, r in enumerate(recs)]
+        return [r for r in out if r is not None]
     jobs = sorted((folder / "jobs").glob("*.json"))
     if not jobs:
         raise UsageError("RUNS", f"{folder} holds no ladder.json and no jobs/*.json")
     records = []
-    for path in jobs:  # bare (the committed baselines) or checked job files
+    for path in jobs:  # checked job files (an older one without a checksum is refused)
         try:
             record, _ = read_job_file(path)
         except ValueError as exc:
             raise UsageError("RUNS", str(exc)) from None
-        try:
-            records.append(check_run(record))
-        except ValueError as exc:
-            raise UsageError("RUNS", f"{path}: {exc}") from None
+        if (r := _checked(str(path), record, notes)) is not None:
+            records.append(r)
     return records
+
+
+def _differs(recorded: dict[str, Any], fresh: dict[str, Any]) -> bool:
+    """True if the recorded verdict is not the referee's (a count or a value differs)."""
+    if recorded.get("n") != fresh["n"] or recorded.get("diverged") != fresh["diverged"]:
+        return True
+    pairs = [(recorded[k], fresh[k]) for k in ("mean", "se", "iqm")]
+    pairs += list(zip(recorded["returns"], fresh["returns"], strict=True))
+    return not all(math.isclose(a, b, rel_tol=RECHECK_RTOL, abs_tol=1e-12) for a, b in pairs)
+
+
+def recheck(
+    folder: Path, recs: list[dict[str, Any]], env_kwargs: dict[str, Any], notes: list[str]
+) -> list[dict[str, Any]]:
+    """``recs`` (each with a test-set verdict), each one's final answer judged again on
+    the test set (:func:`agents.tuners.evaluate.judge`): the record keeps the fresh
+    verdict, and one whose recorded verdict differs gets ``"differs": True`` and a note.
+    A run whose answer cannot be judged (a policy the referee refuses) is dropped, and
+    the notes say why."""
+    from agents.study.ladder import record_answer
+    from agents.tuners.evaluate import judge
+
+    if recs:
+        print(f"leaderboard: re-refereeing the {len(recs)} answers of {folder} on the test "
+              "set (each distinct answer once) ...", file=sys.stderr, flush=True)  # fmt: skip
+    out = []
+    for r in recs:
+        where = f"{folder}: {r['method']} at budget {r['budget']}, seed {r['seed']}"
+        try:
+            fresh = judge(record_answer(r), env_kwargs)
+        except (ValueError, TypeError, KeyError) as exc:
+            notes.append(f"{where} dropped: its answer cannot be re-refereed ({exc})")
+            continue
+        differs = _differs(r["test"], fresh)
+        if differs:
+            notes.append(f"{where}: its recorded test-set mean {r['test']['mean']:.6g} is not the "
+                         f"referee's {fresh['mean']:.6g}; the table uses the referee's, the "
+                         f"cell is marked {DIFFERS}")  # fmt: skip
+        out.append({**r, "test": fresh, "differs": differs})
+    return out
 
 
 def _refereed(folder: Path, recs: list[dict[str, Any]], notes: list[str]) -> list[dict[str, Any]]:
@@ -95,25 +205,36 @@ def _refereed(folder: Path, recs: list[dict[str, Any]], notes: list[str]) -> lis
     return kept
 
 
-def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
+def collect(
+    folders: list[Path], *, trusted: Collection[Path] = (), check: bool = True
+) -> tuple[list[dict[str, Any]], list[str]]:
     """The runs of ``folders`` with their task, label and normalized scores; the notes
-    on folders skipped, on runs dropped (``unrefereed_trials`` > 0) and on runs the
-    referee stopped."""
+    on folders skipped, on runs dropped (``unrefereed_trials`` > 0, a NaN or an infinity,
+    an answer the referee refuses), on runs the referee stopped and on verdicts the
+    re-check refuted. Each run's answer is re-refereed (:func:`recheck`) unless ``check``
+    is False or its folder is in ``trusted``; each run says whether it was
+    (``"rechecked"``) and whether its record differed (``"differs"``)."""
     runs, notes, seen = [], [], defaultdict(set)
     loaded = []
     for folder in folders:
         cmd = folder / "command.json"
         if not cmd.is_file():
             raise UsageError("RUNS", f"{folder} is not a ladder folder (no command.json)")
-        config = json.loads(cmd.read_text())
-        if config.get("command") != "ladder":
-            raise UsageError("RUNS", f"{folder} holds an ilc-gym {config.get('command')} run")
-        task = scores.task_key(config.get("env_kwargs"))
+        config = _read_json(cmd)
+        if not isinstance(config, dict) or config.get("command") != "ladder":
+            what = config.get("command") if isinstance(config, dict) else None
+            raise UsageError("RUNS", f"{folder} holds an ilc-gym {what} run, not a ladder")
+        env_kwargs = config.get("env_kwargs")
+        task = scores.task_key(env_kwargs) if isinstance(env_kwargs, dict) else None
         if task is None:
-            notes.append(f"{folder}: its env kwargs {config.get('env_kwargs')} have no "
+            notes.append(f"{folder}: its env kwargs {env_kwargs} have no "
                          "normalized-score references; skipped")  # fmt: skip
             continue
-        recs = _refereed(folder, _records(folder), notes)
+        recs = _refereed(folder, _records(folder, notes), notes)
+        rechecked = check and folder not in trusted
+        if rechecked:
+            recs = recheck(folder, recs, env_kwargs, notes)
+        recs = [{**r, "rechecked": rechecked} for r in recs]
         loaded.append((folder, task, recs))
         for r in recs:
             seen[(task, r["method"])].add(folder)
@@ -126,6 +247,7 @@ def collect(folders: list[Path]) -> tuple[list[dict[str, Any]], list[str]]:
                 "task": task, "method": label, "budget": int(r["budget"]),
                 "seed": int(r["seed"]), "return": ret,
                 "score": scores.normalized_score(task, ret),
+                "rechecked": r["rechecked"], "differs": bool(r.get("differs", False)),
             })  # fmt: skip
     return runs, notes
 
@@ -142,6 +264,9 @@ def table(runs: list[dict[str, Any]], *, reps: int = 2000) -> dict[str, Any]:
                 s = np.array([r["score"] for r in rt if r["method"] == m and r["budget"] == b])
                 ci = stats.stratified_bootstrap_ci(s, stats.iqm, reps=reps)
                 out[task][m][str(b)] = {"n": len(s), "IQM": [float(x) for x in ci]}
+                bad = sum(r["differs"] for r in rt if r["method"] == m and r["budget"] == b)
+                if bad:  # runs whose recorded verdict the re-check refuted
+                    out[task][m][str(b)]["differs"] = bad
     return out
 
 
@@ -171,12 +296,13 @@ def ecdf(
     return out
 
 
-def _markdown(tab: dict[str, Any], notes: list[str]) -> str:
+def _markdown(tab: dict[str, Any], notes: list[str], checked: str) -> str:
     lines = [f"Normalized score (version {scores.SCORES_VERSION}, agents/study/scores.json: 0 "
              "the centre of the action box, 1 the best known policy) of each run's final "
              "answer, judged on the task's test set: IQM over seeds [95 % stratified "
              "bootstrap interval] (seeds). Below 0: worse than the centre of the box (not "
-             "tuning at all); above 1: better than the best known policy."]  # fmt: skip
+             "tuning at all); above 1: better than the best known policy.", "",
+             checked]  # fmt: skip
     for task, per in tab.items():
         budgets = sorted({int(b) for m in per.values() for b in m})
         lines += ["", f"## {task}", "", "| method | " + " | ".join(map(str, budgets)) + " |",
@@ -186,9 +312,11 @@ def _markdown(tab: dict[str, Any], notes: list[str]) -> str:
             for b in budgets:
                 c = cells.get(str(b))
                 q = c and c["IQM"]
-                row.append("-" if c is None else f"{q[0]:.2f} [{q[1]:.2f}, {q[2]:.2f}] ({c['n']})")
-            lines.append(f"| {m} | " + " | ".join(row) + " |")
-    lines += [""] + [f"Note: {n}" for n in notes]
+                mark = f" {DIFFERS}" if c and c.get("differs") else ""
+                row.append("-" if c is None else
+                           f"{q[0]:.2f} [{q[1]:.2f}, {q[2]:.2f}] ({c['n']}){mark}")  # fmt: skip
+            lines.append(f"| {md_escape(m)} | " + " | ".join(row) + " |")
+    lines += [""] + [f"Note: {md_escape(n)}" for n in notes]
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -204,8 +332,8 @@ def _plot(curves: dict, grid: np.ndarray, n_targets: int, path: Path) -> None:
     for ax, task in zip(axes[0], tasks, strict=True):
         ax.set_prop_cycle(color=colors)
         for (t, m), y in curves.items():
-            if t == task:
-                ax.step(grid, y, where="post", lw=1.3, label=m)
+            if t == task:  # a "$" would start mathtext in the legend
+                ax.step(grid, y, where="post", lw=1.3, label=m.replace("$", r"\$"))
         ax.set_xscale("log")
         ax.set_ylim(0, 1.02)
         ax.set_xlabel("trial budget (log)")
@@ -221,7 +349,7 @@ def _plot(curves: dict, grid: np.ndarray, n_targets: int, path: Path) -> None:
                 labels.append(lab)
     fig.legend(handles, labels, loc="center right", fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.8, 1))
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, "--out", dpi=110)
     plt.close(fig)
 
 
@@ -240,32 +368,67 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--targets", type=int, default=11,
                    help="ECDF targets, evenly spaced in score 0..1 (default 11)")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/leaderboard"))
+    p.add_argument("--no-recheck", action="store_true",
+                   help="UNSAFE for folders from others: trust the recorded test-set verdicts "
+                   "instead of re-refereeing every answer (the outputs say so)")  # fmt: skip
+    p.add_argument("--recheck-archive", action="store_true",
+                   help="re-referee the committed archive's answers too (minutes: hundreds "
+                   "of answers on 128 test seeds each)")  # fmt: skip
     args = p.parse_args(argv)
     if args.targets < 2:
         raise UsageError("--targets", f"must be >= 2, got {args.targets}")
+    if args.no_recheck and args.recheck_archive:
+        raise UsageError("--recheck-archive", "contradicts --no-recheck; give one of them")
+    if args.recheck_archive and args.no_archive:
+        raise UsageError("--recheck-archive", "has no effect with --no-archive")
+    check_no_links(args.out, "--out")  # before anything is written: nothing goes out
     folders = list(args.runs) + ([] if args.no_archive else [a for a in ARCHIVE if a.is_dir()])
     if not folders:
         raise UsageError("RUNS", "give ladder folders (no committed archive here)")
-    runs, notes = collect(list(dict.fromkeys(f.resolve() for f in folders)))
+    missing = [f for f in args.runs if not f.is_dir()]
+    if missing:
+        raise UsageError("RUNS", f"{missing[0]} is not a folder")
+    archive = set() if args.recheck_archive else {a.resolve() for a in ARCHIVE}
+    t0 = time.perf_counter()
+    runs, notes = collect(list(dict.fromkeys(f.resolve() for f in folders)),
+                          trusted=archive, check=not args.no_recheck)  # fmt: skip
+    took = time.perf_counter() - t0
     if not runs:
-        raise UsageError("RUNS", "no run has a task with normalized-score references")
+        why = "; ".join(notes[:3]) if notes else "none has a task with normalized-score references"
+        raise UsageError("RUNS", f"no run to rank: {why}")
+    n_checked = sum(r["rechecked"] for r in runs)
+    n_differ = sum(r["differs"] for r in runs)
+    if args.no_recheck:
+        checked = ("**Not re-checked** (--no-recheck): the recorded test-set verdicts are "
+                   "used as they are; a folder from someone else may be edited.")  # fmt: skip
+    else:
+        rest = ("" if args.no_archive else " The committed archive's re-checked too."
+                if args.recheck_archive else " The committed archive's taken as committed "
+                "(--recheck-archive to re-check it).")  # fmt: skip
+        checked = (f"Re-checked: {n_checked} of {len(runs)} runs' answers judged again on the "
+                   f"test set by this command; {n_differ} recorded verdicts differed (marked "
+                   f"{DIFFERS}).{rest}")  # fmt: skip
     tab = table(runs)
     targets = np.linspace(0.0, 1.0, args.targets)
     top = max(r["budget"] for r in runs)
     low = min(r["budget"] for r in runs)
     grid = np.unique(np.geomspace(low, top, 300).astype(int))
     curves = ecdf(runs, targets, grid)
-    args.out.mkdir(parents=True, exist_ok=True)
-    text = _markdown(tab, notes)
-    atomic_write_text(args.out / "leaderboard.md", text)
-    write_json_atomic(args.out / "leaderboard.json", {
+    out = safe_mkdir(args.out, "--out")
+    text = _markdown(tab, notes, checked)
+    atomic_write_text(out / "leaderboard.md", text, "--out", root=out)
+    atomic_write_text(out / "leaderboard.json", json.dumps({
         "scores_version": scores.SCORES_VERSION, "run_schema_version": RUN_SCHEMA_VERSION,
         "folders": [str(f) for f in folders],
+        "rechecked": {"runs": n_checked, "of": len(runs), "differs": n_differ,
+                      "seconds": round(took, 1), "skipped": bool(args.no_recheck)},
+        "differs": [{k: r[k] for k in ("task", "method", "budget", "seed")}
+                    for r in runs if r["differs"]],
         "table": tab, "targets": targets.tolist(), "notes": notes,
         "ecdf": {f"{t} | {m}": {"trials": grid.tolist(), "fraction": y.tolist()}
                  for (t, m), y in curves.items()},
-    })  # fmt: skip
-    _plot(curves, grid, args.targets, args.out / "leaderboard_ecdf.png")
+    }, indent=1), "--out", root=out)  # fmt: skip
+    _plot(curves, grid, args.targets, out / "leaderboard_ecdf.png")
     print(text)
     print(f"wrote {args.out}/ (leaderboard.md, leaderboard.json, leaderboard_ecdf.png)")
     return 0

@@ -54,7 +54,7 @@ from agents.tuners.evaluate import policy_episodes, rollout_episodes, split_seed
 from agents.tuners.policies import ConstantGains, policy_from_dict
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
-from ilc_gym.common.folder import command_locks
+from ilc_gym.common.folder import atomic_write_text, command_locks, save_figure
 from ilc_gym.envs.splits import FAMILY_TEST_DRAWS, FAMILY_TEST_SEEDS
 
 __all__ = ["BEST_CONSTANTS", "TASKS", "WARM_START", "SequentialConfig", "main", "run_study"]
@@ -368,7 +368,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
         ax.set_ylabel("mean e_l^max [rad], held out")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)  # through no link
     plt.close(fig)
 
 
@@ -450,12 +450,12 @@ def _main(argv: list[str] | None) -> int:
     # the rest defines every number, so another value is another study
     manifest = {k: v for k, v in asdict(cfg).items() if k not in ("rl", "rl_tasks")}
     prepare_out(out, {"command": "sequential", **manifest}, overwrite=a.overwrite)
-    (out / "command.txt").write_text("ilc-gym sequential " + shlex.join(argv) + "\n")
+    atomic_write_text(out / "command.txt", "ilc-gym sequential " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
     results = run_study(cfg, out)
     summary = summarize(results, cfg)
     text = render(results, summary, cfg)
-    (out / "sequential.md").write_text(text)
+    atomic_write_text(out / "sequential.md", text)
     write_json_atomic(out / "sequential.json", {
         "config": asdict(cfg), "best_constants": {t: BEST_CONSTANTS[t][1] for t in cfg.tasks},
         "warm_start": {t: WARM_START[t][1] for t in cfg.tasks},

@@ -5,7 +5,11 @@ The task is ``--env ID`` (default ``TT3000DigitalILC-v0``, the benchmark;
 NAME`` (see :mod:`agents.tuners.presets`) and/or ``--env-kwargs JSON`` (applied on top).
 Rerunning the same command into the same ``--out`` resumes it: a finished run is
 reported, an unfinished one runs again from its start (with the default SQLite study in
-``--out``), so the result equals an uninterrupted run's byte for byte. With
+``--out``), so the result equals an uninterrupted run's byte for byte. The result file
+is a checked one (``ilc-gym-job/1``: the command's config, the result and a sha256 of
+both, :func:`agents.study.jobstore.write_checked`); on a rerun, a file that is damaged,
+truncated, edited or of the older layout without a checksum is moved to
+``--out/rejected/`` with one line and the run is done again. With
 ``--storage URL`` the study's finished trials are kept and replayed instead (Optuna's
 samplers do not store their state, so the trials after the interruption can differ).
 """
@@ -18,7 +22,14 @@ import shlex
 import sys
 from pathlib import Path
 
-from agents.study.jobstore import atomic_write_text, check_out_dir, prepare_out
+from agents.study.jobstore import (
+    atomic_write_text,
+    check_out_dir,
+    load_checked,
+    prepare_out,
+    set_aside,
+    write_checked,
+)
 from agents.study.options import (
     add_env_arguments,
     check_budget,
@@ -83,8 +94,14 @@ def _main(argv: list[str]) -> int:
               "storage": args.storage}  # fmt: skip
     resumed = prepare_out(out, config, overwrite=args.overwrite)
     path = out / f"{_result_name(args.method, args.action_mode)}__seed{args.seed}.json"
-    if resumed and path.is_file():  # finished before: report it, compute nothing
-        res = TuningResult.load(path)
+    # the result file is a checked one (agents.study.jobstore.write_checked, its job the
+    # config): a damaged, edited, truncated or older unchecked file is set aside into
+    # rejected/ with one line, and the run is done again
+    stored, why = load_checked(path, config) if resumed else (None, None)
+    if why is not None:
+        set_aside(path, why, "result file")
+    res = _result(stored, path)
+    if res is not None:  # finished before: report it, compute nothing
         res.wall_time = _timing(out)
         print(f"{path} holds this command's result (use --overwrite to recompute)",
               file=sys.stderr)  # fmt: skip
@@ -114,7 +131,7 @@ def _main(argv: list[str]) -> int:
             res.extra["storage"] = res.extra["storage"].replace(str(out.resolve()), "<out>")
         # before anything else; no wall time in it (informative, differs run to run; it
         # goes to timing.json), so a resumed run's file equals an uninterrupted run's
-        atomic_write_text(path, json.dumps(res.to_dict(include_wall_time=False), indent=1))
+        write_checked(path, config, res.to_dict(include_wall_time=False))
         atomic_write_text(out / "timing.json", json.dumps({"wall_time": res.wall_time}) + "\n")
     with trusting_code(args.trust_code):  # a stored policy naming a class: docs/security.md
         ev = evaluate(res, env_kwargs)  # one display episode (reset seed 0)
@@ -127,6 +144,18 @@ def _main(argv: list[str]) -> int:
           f"monotone_tol {ev['monotone_tol']}; trials {res.trials_spent}/{args.budget}, wall "
           f"{res.wall_time:.1f} s -> {path}")  # fmt: skip
     return 0
+
+
+def _result(stored: object, path: Path) -> TuningResult | None:
+    """The TuningResult of a checked result file's data (None if there is none, or if
+    the data is not a result: a forged file whose checksum holds; it is set aside)."""
+    if stored is None:
+        return None
+    try:
+        return TuningResult.from_dict(stored)  # type: ignore[arg-type]
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        set_aside(path, f"is not a tuning result ({type(exc).__name__}: {exc})", "result file")
+        return None
 
 
 def _timing(out: Path) -> float:

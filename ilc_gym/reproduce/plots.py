@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ilc_gym.common.folder import save_figure
+
 __all__ = ["plot_all"]
 
 _NAMES = ("Kp", "Kv", "Lp", "Lv")
@@ -46,7 +48,7 @@ def plot_all(
 
     def save(fig, name: str) -> None:
         p = out / name
-        fig.savefig(p, dpi=100)
+        save_figure(fig, p, dpi=100)
         plt.close(fig)
         paths.append(p)
 
