@@ -74,16 +74,19 @@ from agents.study.options import (
     add_env_arguments,
     check_budget,
     check_executor_options,
+    check_extras,
     check_int_option,
     check_seed_option,
     env_kwargs_from_args,
+    method_option,
     refuse_unless,
 )
 from agents.tuners.hyperparams import tuned_algo
-from agents.tuners.methods import RL_METHODS, SEQUENTIAL_METHODS, file_key, method_type
+from agents.tuners.methods import RL_METHODS, SEQUENTIAL_METHODS, file_key
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
 from ilc_gym.common.folder import check_not_owned, lock_folder, save_figure
+from ilc_gym.common.validate import EPISODES_MAX
 
 __all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
            "run_comparison"]  # fmt: skip
@@ -389,7 +392,7 @@ def _parser() -> Parser:
         "--methods",
         nargs="+",
         default=None,
-        type=method_type(METHOD_CHOICES),
+        type=method_option(METHOD_CHOICES),
         metavar="METHOD",
         help=f"methods: built-in ({', '.join(METHOD_CHOICES)}), module.path:Name of your own "
         "tuner or an installed one's name (docs/own_tuner.md); default: all built-in but "
@@ -429,13 +432,13 @@ def _parser() -> Parser:
         "--spreads",
         type=float,
         nargs="+",
-        default=list(DEFAULT_SPREADS),
+        default=None,
         help=f"relative mismatch spreads (default {list(DEFAULT_SPREADS)})",
     )
     g.add_argument(
         "--n-draws",
         type=int,
-        default=DEFAULT_N_DRAWS,
+        default=None,
         help=f"held-out draws per spread (default {DEFAULT_N_DRAWS})",
     )
     g.add_argument(
@@ -460,25 +463,50 @@ def main(argv: list[str] | None = None) -> int:
     return guarded("ilc-gym compare", _main, argv)
 
 
-def _main(argv: list[str]) -> int:
-    p = _parser()
-    args = p.parse_args(argv)
-    check_int_option(args.n_draws, "--n-draws", 1, 100_000)
+def _check_args(args: argparse.Namespace) -> None:
+    """The checks of the options alone and of their combination (before any folder is
+    touched); fills in the defaults of ``--spreads`` and ``--n-draws``."""
+    generalizing = args.generalize or args.generalize_from is not None
+    for option, value in (("--spreads", args.spreads), ("--n-draws", args.n_draws)):
+        refuse_unless(value is not None, option, generalizing,
+                      "with --generalize or --generalize-from")  # fmt: skip
+    check_int_option(args.n_draws, "--n-draws", 1, EPISODES_MAX,
+                     why="held-out draws per spread")  # fmt: skip
+    args.spreads = list(DEFAULT_SPREADS) if args.spreads is None else args.spreads
+    args.n_draws = DEFAULT_N_DRAWS if args.n_draws is None else args.n_draws
     if any(not (0 < s < 1) for s in args.spreads):
         raise UsageError("--spreads", f"must lie in (0, 1), got {args.spreads}")
     check_executor_options(args)
-    refuse_unless(args.closed_loop, "--closed-loop",
-                  args.generalize or args.generalize_from is not None,
+    refuse_unless(args.closed_loop, "--closed-loop", generalizing,
                   "with --generalize or --generalize-from")  # fmt: skip
     refuse_unless(args.trust_code, "--trust-code", args.closed_loop,
                   "with --closed-loop (the saved models it loads)")  # fmt: skip
     if args.executor == "ray" and importlib.util.find_spec("ray") is None:
         raise UsageError("--executor", "ray needs Ray: pip install 'ilc-gym[ray]'")
-    out = check_out_dir(args.out)
     if args.generalize_from is not None:
-        t0 = time.perf_counter()
         if not (args.generalize_from / "results.json").is_file():
             raise UsageError("--generalize-from", f"{args.generalize_from} has no results.json")
+        # only DIR/results.json is replayed: the options of a tuning run do nothing
+        unused = {"--quick": args.quick, "--budget": args.budget is not None,
+                  "--seeds": args.seeds is not None, "--env": args.env is not None,
+                  "--preset": args.preset is not None, "--env-kwargs": args.env_kwargs != "{}",
+                  "--rl-net-arch": args.rl_net_arch is not None,
+                  "--executor": args.executor != "local", "--generalize": args.generalize,
+                  "--overwrite": args.overwrite}  # fmt: skip
+        for option, used in unused.items():
+            refuse_unless(used, option, False, "to a comparison that tunes, not with "
+                          "--generalize-from (which replays DIR/results.json)")  # fmt: skip
+    elif args.quick and args.budget is not None and args.seeds is not None:
+        raise UsageError("--quick", "sets --budget and --seeds, and both are given; drop it")
+
+
+def _main(argv: list[str]) -> int:
+    p = _parser()
+    args = p.parse_args(argv)
+    _check_args(args)
+    if args.generalize_from is not None:
+        t0 = time.perf_counter()
+        out = check_out_dir(args.out)
         if args.closed_loop:  # the saved models' checks, before the folder is claimed
             try:
                 check_closed_loop(args.generalize_from, args.methods, trust_code=args.trust_code)
@@ -505,12 +533,18 @@ def _main(argv: list[str]) -> int:
     if budget < 1:
         raise UsageError("--budget", f"must be >= 1, got {budget}")
     check_seed_option(seeds, "--seeds")
+    rl = [m for m in methods if m.split("-")[0] in ("ppo", "sac", "td3")]
+    refuse_unless(args.rl_net_arch is not None, "--rl-net-arch", bool(rl),
+                  "to the RL methods (ppo, sac, td3 and their variants), and --methods has "
+                  "none")  # fmt: skip
+    check_extras(methods, "--methods")
     env_kwargs = env_kwargs_from_args(p, args)
     check_budget(methods, budget, env_kwargs)
     check_int_option(args.rl_net_arch, "--rl-net-arch", 1, 65536)
     overrides = (
         None if args.rl_net_arch is None else {"policy_kwargs": {"net_arch": args.rl_net_arch}}
     )
+    out = check_out_dir(args.out)  # the last check: it makes the folder (empty)
     config = {"command": "compare", "methods": methods, "seeds": seeds, "budget": budget,
               "env_kwargs": env_kwargs, "rl_overrides": overrides}  # fmt: skip
     resumed = prepare_out(out, config, overwrite=args.overwrite)

@@ -51,13 +51,28 @@ from typing import Any
 import numpy as np
 
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out
+from agents.study.options import (
+    check_extras,
+    check_int_option,
+    check_seed_option,
+    check_total,
+    method_option,
+    refuse_unless,
+)
 from agents.tuners.budget import make_vec, play, replay
-from agents.tuners.methods import RL_METHODS, file_key, make_tuner, method_type, run_tuner
+from agents.tuners.methods import RL_METHODS, file_key, make_tuner, run_tuner
 from agents.tuners.policies import TRUST_CODE_HELP
 from agents.tuners.protocol import EnvConfig, task_constants
 from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import atomic_write_text, command_locks
+from ilc_gym.common.validate import (
+    BUDGET_MAX,
+    EPISODES_MAX,
+    GENERATIONS_MAX,
+    POPSIZE_MAX,
+    STUDY_TRIALS_MAX,
+)
 from ilc_gym.envs.splits import FAMILY_TEST_DRAWS, FAMILY_TEST_SEEDS
 
 __all__ = [
@@ -466,6 +481,51 @@ def run_study(
     return evals
 
 
+def _config(args: argparse.Namespace, d: HeadroomConfig) -> HeadroomConfig:
+    """The study's sizes from the parsed options, each checked (bounds, the options that
+    would do nothing, the whole cost) before anything touches ``--out``."""
+    from ilc_gym.physics.family import DEFAULT_FAMILY
+
+    tuners = tuple(args.tuners)
+    meta = tuple(dict.fromkeys(d.meta_methods if args.meta_methods is None
+                               else args.meta_methods))  # fmt: skip
+    refuse_unless(args.tuner_budget is not None, "--tuner-budget", bool(tuners),
+                  "with --tuners (none are given)")  # fmt: skip
+    refuse_unless(args.ppo_timesteps is not None, "--ppo-timesteps", bool(meta),
+                  "with --meta-methods (none are given)")  # fmt: skip
+    args.tuner_budget = d.tuner_budget if args.tuner_budget is None else args.tuner_budget
+    args.ppo_timesteps = d.ppo_timesteps if args.ppo_timesteps is None else args.ppo_timesteps
+    check_int_option(args.n_heldout, "--n-heldout", 1, DEFAULT_FAMILY.n_heldout,
+                     why="the family's held-out draws")  # fmt: skip
+    for name in ("n_train", "n_rule_pool", "eval_seeds", "oracle_seeds"):
+        check_int_option(getattr(args, name), f"--{name.replace('_', '-')}", 1, EPISODES_MAX)
+    check_int_option(args.robust_generations, "--robust-generations", 0, GENERATIONS_MAX)
+    check_int_option(args.oracle_generations, "--oracle-generations", 1, GENERATIONS_MAX,
+                     why="an oracle is the best candidate of its search")  # fmt: skip
+    check_int_option(args.popsize, "--popsize", 2, POPSIZE_MAX)
+    check_int_option(args.tuner_budget, "--tuner-budget", d.horizon if tuners else 1,
+                     BUDGET_MAX, why="trials per tuner run, at least one episode")  # fmt: skip
+    check_int_option(args.ppo_timesteps, "--ppo-timesteps", 0, BUDGET_MAX)
+    refuse_unless(bool(args.meta_methods) and args.ppo_timesteps == 0, "--meta-methods",
+                  False, "with --ppo-timesteps > 0 (0 trains no RL agent)")  # fmt: skip
+    check_seed_option(args.tuner_seed, "--tuner-seed")
+    batch = args.popsize * max(args.n_train, args.oracle_seeds)
+    why = "times --n-train or --oracle-seeds: one batched call's episodes"
+    check_int_option(batch, "--popsize", high=EPISODES_MAX, why=why)
+    check_extras([*tuners, *meta], "--tuners/--meta-methods")
+    h = d.horizon
+    total = ((args.robust_generations * args.popsize + 1) * args.n_train * h
+             + args.n_heldout * args.oracle_generations * args.popsize * args.oracle_seeds * h
+             + args.n_heldout * len(tuners) * args.tuner_budget
+             + (len(meta) * args.ppo_timesteps if args.ppo_timesteps else 0))  # fmt: skip
+    check_total(total, "--popsize/--*-generations/--n-train/--oracle-seeds/--tuner-budget",
+                "the study's searches and training", STUDY_TRIALS_MAX)  # fmt: skip
+    ints = {k: getattr(args, k) for k in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds",
+            "popsize", "robust_generations", "oracle_generations", "oracle_seeds",
+            "tuner_budget", "tuner_seed", "ppo_timesteps")}  # fmt: skip
+    return HeadroomConfig(env_id=args.env, tuners=tuners, meta_methods=meta, **ints)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym headroom``; the output-folder locks it takes end with it."""
     with command_locks():
@@ -484,17 +544,20 @@ def _main(argv: list[str] | None = None) -> int:
     for name in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds", "popsize",
                  "robust_generations", "oracle_generations", "oracle_seeds", "tuner_budget",
                  "tuner_seed", "ppo_timesteps"):  # fmt: skip
-        p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
+        # None unless given: --tuner-budget needs tuners, --ppo-timesteps meta methods
+        unset = name in ("tuner_budget", "ppo_timesteps")
+        p.add_argument(f"--{name.replace('_', '-')}", type=int,
+                       default=None if unset else getattr(d, name),
                        help=f"(default {getattr(d, name)})")  # fmt: skip
     p.add_argument(
         "--tuners", nargs="*", default=list(d.tuners), metavar="METHOD",
-        type=method_type((*TUNERS, "optuna-gp")),
+        type=method_option((*TUNERS, "optuna-gp")),
         help=f"tuners run from scratch on every held-out draw: built-in ({', '.join(TUNERS)}, "
         "optuna-gp), module.path:Name of your own or an installed one's name "
         f"(docs/own_tuner.md); default {' '.join(d.tuners)}",
     )  # fmt: skip
     p.add_argument(
-        "--meta-methods", nargs="*", default=list(d.meta_methods), choices=RL_METHODS,
+        "--meta-methods", nargs="*", default=None, choices=RL_METHODS,
         help="RL agents meta-trained on training robots for --ppo-timesteps steps and "
         "deployed on the held-out draws (default: ppo); a rerun may add more",
     )  # fmt: skip
@@ -502,29 +565,12 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
     p.add_argument("--trust-code", action="store_true", help=TRUST_CODE_HELP)
     args = p.parse_args(argv)
-    ints = {k: getattr(args, k) for k in ("n_heldout", "n_train", "n_rule_pool", "eval_seeds",
-            "popsize", "robust_generations", "oracle_generations", "oracle_seeds",
-            "tuner_budget", "tuner_seed", "ppo_timesteps")}  # fmt: skip
-    from ilc_gym.physics.family import DEFAULT_FAMILY
-
-    if not 1 <= args.n_heldout <= DEFAULT_FAMILY.n_heldout:
-        p.error(f"--n-heldout must lie in [1, {DEFAULT_FAMILY.n_heldout}]")
-    counts = ("n_train", "n_rule_pool", "eval_seeds", "oracle_seeds", "tuner_budget")
-    if min(ints[k] for k in counts) < 1:
-        p.error("--" + "/--".join(k.replace("_", "-") for k in counts) + " must be >= 1")
-    if min(ints["robust_generations"], ints["oracle_generations"]) < 0:
-        p.error("--robust-generations and --oracle-generations must be >= 0")
-    if args.popsize < 2 or min(ints["ppo_timesteps"], ints["tuner_seed"]) < 0:
-        p.error("--popsize must be >= 2; --ppo-timesteps and --tuner-seed >= 0")
-    if args.tuners and args.tuner_budget < 40:
-        p.error("--tuner-budget must be >= 40 (one episode)")
-    cfg = HeadroomConfig(env_id=args.env, tuners=tuple(args.tuners),
-                         meta_methods=tuple(dict.fromkeys(args.meta_methods)), **ints)  # fmt: skip
+    cfg = _config(args, d)
     try:  # the env must carry the robot family (the vertical arm's plant is its own)
         EnvConfig.from_env_kwargs(cfg.env_kwargs("heldout", 0))
     except (ValueError, TypeError) as exc:
         raise UsageError("--env", f"{args.env} has no robot family here ({exc})") from None
-    out = check_out_dir(args.out)
+    out = check_out_dir(args.out)  # the last check: it makes the folder (empty)
     # meta_methods may grow on a rerun (each one's pieces are its own); the rest defines
     # every number, so another value is another study
     manifest = {k: v for k, v in asdict(cfg).items() if k != "meta_methods"}

@@ -55,19 +55,29 @@ import numpy as np
 from agents.study import scores, stats
 from agents.study.compare import ALL_METHODS, METHOD_CHOICES
 from agents.study.executors import EXECUTORS, run_jobs
-from agents.study.jobstore import JobStore, check_tuned_result, prepare_out, write_json_atomic
+from agents.study.jobstore import (
+    JobStore,
+    check_out_dir,
+    check_tuned_result,
+    prepare_out,
+    write_json_atomic,
+)
 from agents.study.options import (
     add_env_arguments,
     check_budget,
     check_executor_options,
+    check_extras,
     check_int_option,
     check_real_option,
+    check_total,
     env_kwargs_from_args,
+    method_option,
 )
 from agents.tuners.evaluate import evaluate, judge
-from agents.tuners.methods import file_key, method_type, run_tuner
+from agents.tuners.methods import file_key, run_tuner
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import atomic_write_text, command_locks, save_figure
+from ilc_gym.common.validate import BUDGET_MAX, EPISODES_MAX, STUDY_TRIALS_MAX
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -496,7 +506,7 @@ def _main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument(
         "--methods", nargs="+", default=list(ALL_METHODS), metavar="METHOD",
-        type=method_type(METHOD_CHOICES),
+        type=method_option(METHOD_CHOICES),
         help=f"built-in ({', '.join(METHOD_CHOICES)}), module.path:Name of your own tuner or "
         "an installed one's name (docs/own_tuner.md); default: all built-in but the -tuned",
     )  # fmt: skip
@@ -556,10 +566,11 @@ def _main(argv: list[str] | None = None) -> int:
             raise ValueError
     except ValueError:
         p.error(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}")
-    check_int_option(args.budgets, "--budgets", 1)
-    check_int_option(args.seeds, "--seeds", 1, 100_000)
-    check_int_option(args.seeds_large, "--seeds-large", 1, 100_000)
-    check_int_option(args.small_max, "--small-max", 1)
+    # every check before the folder is claimed: a refused command leaves no trace
+    check_int_option(args.budgets, "--budgets", 1, BUDGET_MAX, why="trials per run")
+    check_int_option(args.seeds, "--seeds", 1, EPISODES_MAX)
+    check_int_option(args.seeds_large, "--seeds-large", 1, EPISODES_MAX)
+    check_int_option(args.small_max, "--small-max", 1, BUDGET_MAX)
     check_real_option(args.margin, "--margin", 0.0)
     check_int_option(args.rl_net_arch, "--rl-net-arch", 1, 65536)
     check_executor_options(args)
@@ -569,8 +580,9 @@ def _main(argv: list[str] | None = None) -> int:
         caps = {}
         for item in args.max_budget:
             name, _, n = item.partition("=")
-            if name not in cfg_methods or not n.isdigit() or int(n) < 1:
-                p.error(f"--max-budget takes METHOD=N with a method id and N >= 1, got {item!r}")
+            if name not in cfg_methods or not n.isdigit() or not 1 <= int(n) <= BUDGET_MAX:
+                p.error(f"--max-budget takes METHOD=N with a method id and N in [1, "
+                        f"{BUDGET_MAX}], got {item!r}")  # fmt: skip
             caps[name] = int(n)
     for m in dict.fromkeys(args.methods):
         if m in caps and caps[m] < min(args.budgets):
@@ -586,6 +598,12 @@ def _main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     for m in cfg.methods:  # every budget a method runs at must hold one learning run
         check_budget([m], min(cfg.budgets_of(m)), cfg.env_kwargs, "--budgets")
+    check_extras(cfg.methods, "--methods")
+    total = sum(b * (cfg.seeds if b <= cfg.small_max else cfg.seeds_large)
+                for m in cfg.methods for b in cfg.budgets_of(m))  # fmt: skip
+    check_total(total, "--budgets/--seeds/--seeds-large", "the ladder's runs",
+                STUDY_TRIALS_MAX)  # fmt: skip
+    check_out_dir(args.out)  # the last check: it makes the folder (empty)
     # the folder belongs to one task (env kwargs, RL overrides): methods, budgets and seeds
     # may grow on a rerun, but results of another task are never mixed in
     prepare_out(args.out, {"command": "ladder", "env_kwargs": cfg.env_kwargs,

@@ -65,8 +65,10 @@ import numpy as np
 from agents.study import scores, stats
 from agents.study.archive import OPTIONAL_DEFAULTS, RUN_SCHEMA_VERSION, NonFinite, check_run
 from agents.study.jobstore import atomic_write_text, read_job_file
+from agents.study.options import check_int_option
 from ilc_gym.common.cli import Parser, UsageError, guarded
 from ilc_gym.common.folder import check_no_links, read_text_nofollow, safe_mkdir, save_figure
+from ilc_gym.common.validate import TARGETS_MAX
 
 __all__ = ["ARCHIVE", "DIFFERS", "collect", "ecdf", "main", "md_escape", "recheck", "table"]
 
@@ -375,8 +377,10 @@ def _main(argv: list[str]) -> int:
                    help="re-referee the committed archive's answers too (minutes: hundreds "
                    "of answers on 128 test seeds each)")  # fmt: skip
     args = p.parse_args(argv)
-    if args.targets < 2:
-        raise UsageError("--targets", f"must be >= 2, got {args.targets}")
+    check_int_option(args.targets, "--targets", 2, TARGETS_MAX,
+                     why="a score resolution finer than 1e-3 tells no runs apart")  # fmt: skip
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError("--out", f"{args.out} exists and is not a folder; choose another --out")
     if args.no_recheck and args.recheck_archive:
         raise UsageError("--recheck-archive", "contradicts --no-recheck; give one of them")
     if args.recheck_archive and args.no_archive:

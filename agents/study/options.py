@@ -1,35 +1,44 @@
 """The command-line options the study commands share: the env (``--env``, ``--preset``,
 ``--env-kwargs``) and the checks made before any work (budget, Optuna storage).
+
+Every check here runs before a command takes its ``--out`` lock or writes anything, so
+a refused command leaves nothing that would block the corrected one. The upper bounds
+of the counts are those of :mod:`ilc_gym.common.validate` (``TRIALS_MAX`` and the rest,
+each with its reason); :func:`method_option` is the ``--method(s)``/``--tuners`` type
+that loads a plug-in once, in one line whatever its import does.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import importlib.util
 import json
 import math
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from agents.tuners.presets import PRESETS, check_env_kwargs, resolve_env_kwargs
 from agents.tuners.protocol import ENV_ID, EnvConfig
 from ilc_gym.cli.options import DEFAULT_ENV_ID, add_env_option
 from ilc_gym.common.cli import UsageError, writable_file
+from ilc_gym.common.validate import BUDGET_MAX, SEED_MAX
 
 __all__ = [
     "add_env_arguments",
     "check_budget",
     "check_executor_options",
+    "check_extras",
     "check_gains_option",
     "check_int_option",
     "check_real_option",
     "check_seed_option",
     "check_storage",
+    "check_total",
     "env_kwargs_from_args",
+    "method_option",
     "refuse_unless",
 ]
-
-#: seeds must fit numpy's and Optuna's seeding (uint32)
-SEED_MAX = 2**32 - 1
 
 
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
@@ -103,8 +112,10 @@ def env_kwargs_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -
 def check_budget(
     methods: list[str], budget: int, env_kwargs: dict[str, Any], option: str = "--budget"
 ) -> None:
-    """Refuse a budget below one learning run (one episode) for a method that needs one,
-    and one that leaves an RL method no training step besides its evaluation episode."""
+    """Refuse a budget above :data:`~ilc_gym.common.validate.BUDGET_MAX` trials, one below
+    one learning run (one episode) for a method that needs one, and one that leaves an RL
+    method no training step besides its evaluation episode."""
+    check_int_option(budget, option, 1, BUDGET_MAX, why="trials; more would run for days")
     horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
     from agents.tuners.methods import METHODS  # outside tuners play whole episodes too
 
@@ -203,3 +214,60 @@ def check_executor_options(args: argparse.Namespace) -> None:
                   "with --executor process or ray (local runs one job at a time)")  # fmt: skip
     refuse_unless(args.address is not None, "--address", args.executor == "ray",
                   "with --executor ray")  # fmt: skip
+
+
+def check_total(total: int, options: str, what: str, high: int = BUDGET_MAX) -> None:
+    """Refuse a product of counts (``total`` ILC trials of ``what``) above ``high``,
+    naming the ``options`` whose product it is."""
+    if total > high:
+        raise UsageError(options, f"{what} come to {total:,} ILC trials, above the bound of "
+                         f"{high:,} (ilc_gym.common.validate: days of computing); give "
+                         "smaller values")  # fmt: skip
+
+
+#: the extra each family of methods needs: (method prefixes, module, extra)
+_EXTRAS = (
+    (("optuna",), "optuna", "tune"),
+    (("ppo", "sac", "td3"), "stable_baselines3", "rl"),
+)
+
+
+def check_extras(methods: Sequence[str], option: str) -> None:
+    """Refuse methods whose extra (Optuna, Stable-Baselines3) is not installed, before any
+    work, naming the extra to install."""
+    for prefixes, module, extra in _EXTRAS:
+        need = [m for m in methods if m.split("-")[0] in prefixes]
+        if need and importlib.util.find_spec(module) is None:
+            raise UsageError(option, f"{', '.join(need)} need {module}: pip install "
+                             f"'ilc-gym[{extra}]'")  # fmt: skip
+
+
+def method_option(builtin: tuple[str, ...]) -> Callable[[str], str]:
+    """An argparse ``type`` for a method id: a built-in one, or a plug-in
+    (``module.path:Name`` or an installed entry point) loaded once to check it.
+
+    Whatever the plug-in's import does (raises any exception, calls ``sys.exit``) is
+    reported as one line naming the spec (``argument --method: ...``, exit status 2),
+    before the command takes its folder; ``KeyboardInterrupt`` is the user's.
+    """
+    from agents.tuners.methods import check_method
+
+    def method(text: str) -> str:
+        try:
+            return check_method(text, builtin)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        except KeyboardInterrupt:
+            raise
+        except SystemExit as exc:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: loading the plug-in called sys.exit({exc.code!r})"
+            ) from None
+        except BaseException as exc:
+            msg = " ".join(str(exc).split())[:200]
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: loading the plug-in raised {type(exc).__name__}: {msg}"
+            ) from None
+
+    method.__name__ = "method"  # argparse names the type in its messages
+    return method

@@ -49,12 +49,27 @@ import numpy as np
 
 from agents.study import scores, stats
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out, write_json_atomic
+from agents.study.options import (
+    check_int_option,
+    check_real_option,
+    check_seed_option,
+    check_total,
+    refuse_unless,
+)
 from agents.tuners.budget import Episodes
 from agents.tuners.evaluate import policy_episodes, rollout_episodes, split_seeds
 from agents.tuners.policies import ConstantGains, policy_from_dict
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import atomic_write_text, command_locks, save_figure
+from ilc_gym.common.validate import (
+    BUDGET_MAX,
+    COUNT_MAX,
+    EPISODES_MAX,
+    GENERATIONS_MAX,
+    POPSIZE_MAX,
+    STUDY_TRIALS_MAX,
+)
 from ilc_gym.envs.splits import FAMILY_TEST_DRAWS, FAMILY_TEST_SEEDS
 
 __all__ = ["BEST_CONSTANTS", "TASKS", "WARM_START", "SequentialConfig", "main", "run_study"]
@@ -372,6 +387,50 @@ def plot(results: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _config(a: argparse.Namespace, d: SequentialConfig) -> SequentialConfig:
+    """The study's settings from the parsed options, every one checked (bounds, and
+    options that would do nothing) before anything touches ``--out``."""
+    tasks = tuple(dict.fromkeys(a.tasks))
+    rl = tuple(dict.fromkeys(a.rl))
+    for name in ("rl_timesteps", "rl_seeds", "rl_tasks", "residual_decades"):
+        option = f"--{name.replace('_', '-')}"
+        refuse_unless(getattr(a, name) is not None, option, bool(rl),
+                      "with --rl (the residual RL runs)")  # fmt: skip
+    rl_tasks = tuple(dict.fromkeys(a.rl_tasks or d.rl_tasks))
+    if rl and not set(rl_tasks) <= set(tasks):
+        outside = sorted(set(rl_tasks) - set(tasks))
+        raise UsageError("--rl-tasks", f"{', '.join(outside)} not among --tasks "
+                         f"({' '.join(tasks)}): no RL run would be made there; add it to "
+                         "--tasks or drop it")  # fmt: skip
+    for name, task in (("n_train_digital", "digital"), ("n_train_family", "family")):
+        if getattr(a, name) != getattr(d, name) and task not in tasks:
+            raise UsageError(f"--{name.replace('_', '-')}", f"only applies with the task "
+                             f"{task} in --tasks; drop it")  # fmt: skip
+    for name, high in (("generations", GENERATIONS_MAX), ("n_train_digital", EPISODES_MAX),
+                       ("n_train_family", EPISODES_MAX), ("rl_seeds", COUNT_MAX)):  # fmt: skip
+        check_int_option(getattr(a, name), f"--{name.replace('_', '-')}", 1, high)
+    check_int_option(a.popsize, "--popsize", 4, POPSIZE_MAX)
+    check_real_option(a.sigma0, "--sigma0", 0.0, 1.0, low_open=True)
+    check_int_option(a.rl_timesteps, "--rl-timesteps", 100, BUDGET_MAX, why="env steps")
+    check_real_option(a.residual_decades, "--residual-decades", 0.0, 3.0, low_open=True)
+    check_seed_option(a.seed, "--seed")
+    check_seed_option(None if a.rl_seeds is None else a.rl_seeds - 1, "--rl-seeds")
+    cfg = SequentialConfig(
+        tasks=tasks, generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
+        n_train_digital=a.n_train_digital, n_train_family=a.n_train_family, rl=rl,
+        rl_tasks=rl_tasks,
+        rl_timesteps=d.rl_timesteps if a.rl_timesteps is None else a.rl_timesteps,
+        rl_seeds=d.rl_seeds if a.rl_seeds is None else a.rl_seeds,
+        residual_decades=d.residual_decades if a.residual_decades is None
+        else a.residual_decades, seed=a.seed,
+    )  # fmt: skip
+    fits = sum(cfg.budget(t, m) for t in cfg.tasks for m in FITS)
+    rl_trials = len(cfg.rl) * cfg.rl_seeds * cfg.rl_timesteps * len(cfg.rl_tasks)
+    check_total(fits + rl_trials, "--generations/--popsize/--n-train-*/--rl-timesteps",
+                "the study's fits and RL runs", STUDY_TRIALS_MAX)  # fmt: skip
+    return cfg
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym sequential``; its folder lock ends with it."""
     with command_locks():
@@ -385,14 +444,17 @@ def _main(argv: list[str] | None) -> int:
     d = SequentialConfig()
     p.add_argument("--tasks", nargs="+", choices=TASKS, default=list(d.tasks),
                    help=f"tasks (default: {' '.join(d.tasks)})")  # fmt: skip
+    #: options of the residual RL runs: None unless given (they need --rl)
+    rl_only = ("rl_timesteps", "rl_seeds", "rl_tasks", "residual_decades")
     for name, what in (("generations", "CMA-ES generations per fit"),
                        ("popsize", "candidates per generation (constant gains: 2 fewer)"),
                        ("n_train_digital", "training episodes per candidate, digital task"),
                        ("n_train_family", "training robots per candidate, robot family"),
-                       ("rl_timesteps", "env steps of each residual RL run"),
-                       ("rl_seeds", "seeds of each residual RL agent"),
+                       ("rl_timesteps", "env steps of each residual RL run (with --rl)"),
+                       ("rl_seeds", "seeds of each residual RL agent (with --rl)"),
                        ("seed", "seed of the fits")):  # fmt: skip
-        p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(d, name),
+        p.add_argument(f"--{name.replace('_', '-')}", type=int,
+                       default=None if name in rl_only else getattr(d, name),
                        help=f"{what} (default {getattr(d, name)})")  # fmt: skip
     p.add_argument(
         "--sigma0",
@@ -411,12 +473,12 @@ def _main(argv: list[str] | None) -> int:
         "--rl-tasks",
         nargs="+",
         choices=TASKS,
-        default=list(d.rl_tasks),
-        help="tasks of the residual RL runs (default: digital)",
+        default=None,
+        help="tasks of the residual RL runs, among --tasks (with --rl; default: digital)",
     )
-    p.add_argument("--residual-decades", type=float, default=d.residual_decades,
+    p.add_argument("--residual-decades", type=float, default=None,
                    help="reach of the residual action around the best constants, decades "
-                   f"(default {d.residual_decades})")  # fmt: skip
+                   f"(with --rl; default {d.residual_decades})")  # fmt: skip
     p.add_argument(
         "--out",
         type=Path,
@@ -425,26 +487,7 @@ def _main(argv: list[str] | None) -> int:
     )
     p.add_argument("--overwrite", action="store_true", help="clear --out of another command")
     a = p.parse_args(argv)
-    for name in ("generations", "n_train_digital", "n_train_family", "rl_seeds"):
-        if getattr(a, name) < 1:
-            raise UsageError(f"--{name.replace('_', '-')}", f"must be >= 1, got {getattr(a, name)}")
-    if a.popsize < 4:
-        raise UsageError("--popsize", f"must be >= 4, got {a.popsize}")
-    if not 0 < a.sigma0 <= 1:
-        raise UsageError("--sigma0", f"must lie in (0, 1], got {a.sigma0}")
-    if a.rl and a.rl_timesteps < 100:
-        raise UsageError("--rl-timesteps", f"must be >= 100, got {a.rl_timesteps}")
-    if not 0 < a.residual_decades <= 3:
-        raise UsageError("--residual-decades", f"must lie in (0, 3], got {a.residual_decades}")
-    if a.seed < 0:
-        raise UsageError("--seed", f"must be >= 0, got {a.seed}")
-    cfg = SequentialConfig(
-        tasks=tuple(dict.fromkeys(a.tasks)), generations=a.generations, popsize=a.popsize,
-        sigma0=a.sigma0, n_train_digital=a.n_train_digital, n_train_family=a.n_train_family,
-        rl=tuple(dict.fromkeys(a.rl)),
-        rl_tasks=tuple(dict.fromkeys(a.rl_tasks)), rl_timesteps=a.rl_timesteps,
-        rl_seeds=a.rl_seeds, residual_decades=a.residual_decades, seed=a.seed,
-    )  # fmt: skip
+    cfg = _config(a, d)
     out = check_out_dir(a.out)
     # the RL agents and their tasks may grow on a rerun (each run is a piece of its own);
     # the rest defines every number, so another value is another study

@@ -33,13 +33,15 @@ from agents.study.jobstore import (
 from agents.study.options import (
     add_env_arguments,
     check_budget,
+    check_extras,
     check_seed_option,
     check_storage,
     env_kwargs_from_args,
+    method_option,
     refuse_unless,
 )
 from agents.tuners.evaluate import evaluate, judge
-from agents.tuners.methods import METHODS, RL_METHODS, file_key, method_type, run_tuner
+from agents.tuners.methods import METHODS, RL_METHODS, file_key, run_tuner
 from agents.tuners.policies import TRUST_CODE_HELP, trusting_code
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
@@ -56,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str]) -> int:
     p = Parser(prog="ilc-gym tune", description=__doc__)
     p.add_argument(
-        "--method", required=True, type=method_type(METHODS), metavar="METHOD",
+        "--method", required=True, type=method_option(METHODS), metavar="METHOD",
         help=f"a built-in method ({', '.join(METHODS)}), module.path:Name of your own tuner, "
         "or the name of an installed one (entry point group ilc_gym.tuners); see "
         "docs/own_tuner.md",
@@ -67,7 +69,8 @@ def _main(argv: list[str]) -> int:
                    help="output folder; rerunning the same command there resumes it")  # fmt: skip
     p.add_argument("--overwrite", action="store_true",
                    help="clear an --out that holds another command's results first")  # fmt: skip
-    p.add_argument("--action-mode", default="absolute", choices=("absolute", "increment"))
+    p.add_argument("--action-mode", default="absolute", choices=("absolute", "increment"),
+                   help="RL methods: the env's action mode (default absolute)")  # fmt: skip
     p.add_argument("--storage", default=None, help="Optuna RDB URL (default: SQLite in --out)")
     p.add_argument(
         "--tensorboard", type=Path, default=None, metavar="DIR",
@@ -78,13 +81,18 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--trust-code", action="store_true", help=TRUST_CODE_HELP)
     add_env_arguments(p)
     args = p.parse_args(argv)
+    # every check before the folder is claimed: a refused command leaves no trace
     if args.budget < 1:
         raise UsageError("--budget", f"must be >= 1, got {args.budget}")
     check_seed_option(args.seed, "--seed")
     refuse_unless(args.tensorboard is not None, "--tensorboard", args.method in RL_METHODS,
                   "to the RL methods (ppo, sac, td3 and their variants)")  # fmt: skip
+    refuse_unless(args.action_mode == "increment", "--action-mode", args.method in RL_METHODS,
+                  "to the RL methods (ppo, sac, td3 and their variants; the others set gains "
+                  f"absolutely), not {args.method}")  # fmt: skip
     if args.storage is not None and not args.method.startswith("optuna"):
         raise UsageError("--storage", f"only applies to the optuna methods, not {args.method}")
+    check_extras([args.method], "--method")
     env_kwargs = env_kwargs_from_args(p, args)
     check_budget([args.method], args.budget, env_kwargs)
     check_storage(args.storage)

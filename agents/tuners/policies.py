@@ -54,6 +54,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ilc_gym.common.gains import validate_gains
+from ilc_gym.common.validate import ParameterTypeError, check_int, is_number
 
 __all__ = [
     "POLICY_ENTRY_POINT_GROUP",
@@ -178,7 +179,9 @@ class PhaseSchedule(GainPolicy):
 
     def __init__(self, phases: list[object], switch_at: list[int]) -> None:
         self.phases = [_gains(p, f"phases[{i}]") for i, p in enumerate(phases)]
-        self.switch_at = [int(s) for s in switch_at]
+        if not isinstance(switch_at, (list, tuple)):
+            raise ParameterTypeError(f"switch_at must be a list of trials, got {switch_at!r}")
+        self.switch_at = [check_int(s, f"switch_at[{i}]") for i, s in enumerate(switch_at)]
         if len(self.phases) != len(self.switch_at) + 1:
             raise ValueError(f"phases: {len(self.phases)} phases need {len(self.phases) - 1} "
                              f"switch trials, got switch_at={self.switch_at}")  # fmt: skip
@@ -214,7 +217,9 @@ class SwitchRule(GainPolicy):
     def __init__(self, high: object, low: object, threshold: float) -> None:
         self.high = _gains(high, "high")
         self.low = _gains(low, "low")
-        t = float(threshold)
+        if not is_number(threshold):
+            raise ParameterTypeError(f"threshold must be a number [rad], got {threshold!r}")
+        t = float(threshold)  # type: ignore[arg-type]
         if not (math.isfinite(t) and t > 0):
             raise ValueError(f"threshold must be a finite error > 0 [rad], got {threshold!r}")
         self.threshold = t

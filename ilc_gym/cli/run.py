@@ -10,6 +10,7 @@ from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError, writable_file
 from ilc_gym.common.folder import atomic_write_text, check_not_owned
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
+from ilc_gym.common.validate import RUN_TRIALS_MAX
 from ilc_gym.physics.model import FRICTION_MODELS
 from ilc_gym.sim.simulator import OPERATOR_POINTS, ILCSimulator
 
@@ -56,6 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true",
                         help="allow --json in another command's results folder")  # fmt: skip
     ns = parser.parse_args(argv)
+    # every check before the first file is written
+    if not 1 <= ns.trials <= RUN_TRIALS_MAX:
+        raise UsageError("--trials", f"must be in [1, {RUN_TRIALS_MAX}] (one learning run: the "
+                         f"env's bound on an episode's trials), got {ns.trials}")  # fmt: skip
     if ns.json is not None:
         writable_file(ns.json, "--json")
         check_not_owned(ns.json, "--json", "run", overwrite=ns.overwrite, file=True)

@@ -26,13 +26,15 @@ PAPER_GAINS = (1.0, 8.0, 2.0, 8.0)
 def validate_gains(gains: object, *, parameter: str = "gains") -> np.ndarray:
     """Return ``gains`` as a float64 array of shape (4,), or raise ``ValueError``.
 
-    Gains must be finite and non-negative; the message names ``parameter`` and the
-    offending gain.
+    Gains must be real (bools, complex numbers and strings are refused with a
+    :class:`~ilc_gym.common.validate.ParameterTypeError`), finite and non-negative; the
+    message names ``parameter`` and the offending gain.
     """
-    try:
-        g = np.asarray(gains, dtype=np.float64)
+    try:  # bools, complex numbers and strings are no gains (numpy would cast them)
+        g = real_array(gains, parameter)
     except (TypeError, ValueError):
-        raise ValueError(f"{parameter} must be 4 numbers (Kp, Kv, Lp, Lv), got {gains!r}") from None
+        raise ParameterTypeError(f"{parameter} must be 4 real numbers (Kp, Kv, Lp, Lv; not "
+                                 f"bools, complex numbers or strings), got {gains!r}") from None
     if g.shape != (4,):
         raise ValueError(f"{parameter} must have length 4 (Kp, Kv, Lp, Lv), got shape {g.shape}")
     for name, v in zip(GAIN_NAMES, g, strict=True):

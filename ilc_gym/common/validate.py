@@ -24,7 +24,17 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "BUDGET_MAX",
+    "COUNT_MAX",
     "ENV_RANGES",
+    "EPISODES_MAX",
+    "GENERATIONS_MAX",
+    "POPSIZE_MAX",
+    "RUN_TRIALS_MAX",
+    "SEED_MAX",
+    "STUDY_TRIALS_MAX",
+    "TARGETS_MAX",
+    "TRIALS_MAX",
     "ParameterTypeError",
     "Range",
     "check_bool",
@@ -217,6 +227,45 @@ JOINT_LIMIT_MAX = 1e3
 TORQUE_MAX = 1e6
 NOISE_STD_MAX = 10.0
 LOAD_STD_MAX = 1e3
+
+
+#: -- upper bounds of every count a command or study takes (the one table of them) ------
+#: The rates they are measured against (experiments/results/kernel_speed.md,
+#: bench_digital_runs): the digital kernel runs at most 1,690 trials/s on both cores (64
+#: runs batched), the continuous one 10,977; the machine has 2 cores and 24 GB.
+#:
+#: [ILC trials] a tuning budget, RL timesteps, a search's whole cost: 10**8 trials take
+#: 16 hours on both cores at the fastest digital rate and more than a week on one core
+#: of a loaded machine, and their per-episode log (2.5e6 episodes) stays well inside
+#: 24 GB; ``10**18`` would run for 19 million years.
+TRIALS_MAX = 10**8
+BUDGET_MAX = TRIALS_MAX
+#: [ILC trials] every job of one study command together (a ladder, a comparison, the
+#: sequential or headroom study): 10**9 trials are 6.8 days on both cores at the
+#: fastest digital rate; the committed studies are below 10**7.
+STUDY_TRIALS_MAX = 10**9
+#: [trials] one learning run (``ilc-gym run --trials``): the env's own bound on the
+#: trials of an episode (``ENV_RANGES["budget"]``); its per-trial arrays (gains, errors,
+#: torque counts) then take about 100 MB (10**9 asked for 30 GB and failed).
+RUN_TRIALS_MAX = 1_000_000
+#: CMA-ES generations: 10**5 generations of the smallest population (4) of one-episode
+#: candidates are already 1.6e7 trials (the trial bound above is the binding one).
+GENERATIONS_MAX = 100_000
+#: CMA-ES population: the default for 4 to 9 coordinates is 8 to 10; 10**4 candidates of
+#: one generation are one batched call of 10**4 episodes (the per-call episode bound).
+POPSIZE_MAX = 10_000
+#: [episodes] seeds, draws, training robots, evaluation episodes of one command: 10**5
+#: episodes of 40 trials are 4e6 trials per evaluated answer (40 minutes at the fastest
+#: rate), and one batched call of 10**5 episodes keeps its arrays in a few GB.
+EPISODES_MAX = 100_000
+#: the ECDF targets of ``ilc-gym leaderboard``: a score resolution of 10**-3 is finer
+#: than any run's standard error; every target is a pass over every run's curve.
+TARGETS_MAX = 1_000
+#: anything else counted (Optuna trials of an RL search, ...): 10**4 RL trainings of the
+#: default 20,000 timesteps each take weeks.
+COUNT_MAX = 10_000
+#: seeds are unsigned 32-bit integers (numpy's and Optuna's seeding)
+SEED_MAX = 2**32 - 1
 
 
 def check_range(value: object, name: str) -> float | int:
