@@ -68,11 +68,13 @@ from agents.study.options import (
     check_budget,
     check_int_option,
     check_seed_option,
+    check_total,
     env_kwargs_from_args,
 )
 from agents.tuners.protocol import EnvConfig
 from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
+from ilc_gym.common.validate import BUDGET_MAX, COUNT_MAX, STUDY_TRIALS_MAX
 
 __all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
 
@@ -286,14 +288,20 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--overwrite", action="store_true", help="clear --out of another search")
     add_env_arguments(p)
     args = p.parse_args(argv)
-    check_int_option(args.n_trials, "--n-trials", 1, 1_000_000)
-    check_int_option(args.n_timesteps, "--n-timesteps", 1)
+    # every check before the folder is claimed: a refused command leaves no trace
+    check_int_option(args.n_trials, "--n-trials", 1, COUNT_MAX,
+                     why="each trains an RL agent; more would run for weeks")  # fmt: skip
+    check_int_option(args.n_timesteps, "--n-timesteps", 1, BUDGET_MAX)
     for option in ("--train-seeds", "--eval-seeds", "--sampler-seed"):
         check_seed_option(getattr(args, option[2:].replace("-", "_")), option)
     if set(args.train_seeds) & set(args.eval_seeds):
         p.error("--train-seeds and --eval-seeds must be disjoint")
     env_kwargs = env_kwargs_from_args(p, args)
     check_budget([args.algo], args.n_timesteps, env_kwargs, "--n-timesteps")
+    horizon = EnvConfig.from_env_kwargs(env_kwargs).horizon
+    cost = trial_cost(args.n_timesteps, len(args.train_seeds), len(args.eval_seeds), horizon)
+    check_total(args.n_trials * cost, "--n-trials/--n-timesteps/--train-seeds",
+                "the search's trainings and evaluations", STUDY_TRIALS_MAX)  # fmt: skip
     # one search per --out: its Optuna study resumes only with the same settings
     # (--n-trials may grow); another search there is refused unless --overwrite
     config = {"command": "rl-search", "algo": args.algo, "n_timesteps": args.n_timesteps,
