@@ -118,3 +118,19 @@ def test_default_setup_results_carry_no_loop_keys():
                                                                  "n_steps": 8})  # fmt: skip
     res = t.tune(200, 0, {"env_id": DIGITAL})
     assert "loop" not in res.extra and "validation_curve" not in res.extra
+
+
+def test_zoo_search_scores_on_validation_seeds_and_charges_them(tmp_path):
+    pytest.importorskip("optuna")
+    from agents.study.rl_search import search, zoo_base
+
+    assert zoo_base({"env_id": DIGITAL}) == BASE
+    s = search("ppo", n_trials=1, n_timesteps=200, train_seeds=[1000], eval_seeds=[1, 2],
+               out=tmp_path, env_kwargs={"env_id": DIGITAL}, setup="zoo")  # fmt: skip
+    assert np.isfinite(s["best_value"])
+    params = s["trials"][0]["params"]
+    assert {"normalize", "log_std_init", "n_steps_pow"} <= set(params)
+    # training (+ its evaluation episode) and the 2 validation episodes, all charged
+    assert s["ilc_trials_spent"] <= 200 + 2 * 40
+    text = (tmp_path / "ppo.yml").read_text()
+    assert "validate_every: 25000" in text  # the zoo file's checkpoint selection is kept

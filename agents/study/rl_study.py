@@ -23,9 +23,7 @@ model under ``OUT/models`` (its sha256 in the job file).
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -71,6 +69,7 @@ def run_piece(spec: dict[str, Any]) -> dict[str, Any]:
     import torch
 
     from agents.tuners.evaluate import rollout_episodes
+    from agents.tuners.model_files import save_model
     from agents.tuners.protocol import EnvConfig
     from agents.tuners.rl import RLTuner
 
@@ -89,12 +88,8 @@ def run_piece(spec: dict[str, Any]) -> dict[str, Any]:
     eps = [rollout_episodes(tuner.predictor, EnvConfig.from_env_kwargs({**kw, **act_kw}), seeds)
            for kw, seeds in cfg.eval_sets(task)]  # fmt: skip
     out = Path(spec["out"])
-    rel = f"models/{spec['key']}.zip"
     (out / "models").mkdir(parents=True, exist_ok=True)
-    tmp = out / "models" / f".{spec['key']}.tmp.zip"
-    tuner.model.save(str(tmp))
-    os.replace(tmp, out / rel)
-    digest = hashlib.sha256((out / rel).read_bytes()).hexdigest()
+    model = save_model(tuner.model, out, f"models/{spec['key']}.zip")  # with its sha256
     ex = res.extra
     return {
         "task": task, "algo": spec["algo"], "seed": spec["seed"], "setup": spec["setup"],
@@ -106,7 +101,7 @@ def run_piece(spec: dict[str, Any]) -> dict[str, Any]:
         "selected_train_steps": ex.get("selected_train_steps"),
         "selected_validation_mean": ex.get("selected_validation_mean"),
         "normalizer": ex.get("normalizer"), "hyperparams": ex["hyperparams"],
-        "loop": ex.get("loop"), "model": {"path": rel, "sha256": digest},
+        "loop": ex.get("loop"), "model": model,
         "wall_s": time.perf_counter() - t0,
     }  # fmt: skip
 

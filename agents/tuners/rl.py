@@ -576,8 +576,11 @@ class RLTuner:
             extra["hyperparams_file"] = f"agents/hyperparams/tuned/{self.algo}.yml"
             extra["hyperparams_sha256"] = tuned_hyperparams_sha256(self.algo)
         if self.out_dir is not None:
-            model.save(self.out_dir / "model.zip")
-            extra["model_path"] = str(self.out_dir / "model.zip")
+            from agents.tuners.model_files import save_model
+
+            rec = save_model(model, self.out_dir, "model.zip")  # atomic, with its sha256
+            extra["model_path"] = str(self.out_dir / rec["path"])
+            extra["model_sha256"] = rec["sha256"]
         self.predictor = NormalizedPredictor(model, stats)
         e, schedule, div = rollout_policy(
             self.predictor, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
