@@ -76,7 +76,15 @@ from ilc_gym.common.cli import Parser, UsageError
 from ilc_gym.common.folder import command_locks
 from ilc_gym.common.validate import BUDGET_MAX, COUNT_MAX, STUDY_TRIALS_MAX
 
-__all__ = ["ALGOS", "main", "sample_params", "search", "trial_cost"]
+__all__ = [
+    "ALGOS",
+    "main",
+    "sample_params",
+    "sample_zoo_params",
+    "search",
+    "trial_cost",
+    "zoo_base",
+]
 
 ALGOS = ("ppo", "sac", "td3")
 
@@ -123,6 +131,51 @@ def sample_params(algo: str, trial: Any) -> dict[str, Any]:
     return out
 
 
+def sample_zoo_params(algo: str, trial: Any) -> dict[str, Any]:
+    """The ``zoo`` setup's search space (``--setup zoo``): the training-loop choices of
+    ``agents/hyperparams/zoo`` (the initial exploration std, the normalization, PPO's
+    rollout length) with the algorithm's main hyperparameters around them."""
+    norm = trial.suggest_categorical("normalize", ["none", "obs", "obs+reward"])
+    out: dict[str, Any] = {
+        "normalize": None if norm == "none" else {"obs": True, "reward": norm == "obs+reward"},
+        "learning_rate": trial.suggest_float("learning_rate", 3e-5, 3e-3, log=True),
+        "gamma": 1.0 - trial.suggest_float("one_minus_gamma", 1e-3, 0.1, log=True),
+        "validate_every": 0,  # each trial's final policy is scored on validation seeds
+    }
+    if algo == "ppo":
+        out["n_steps"] = 2 ** trial.suggest_int("n_steps_pow", 4, 8)  # x 16 envs per rollout
+        out["batch_size"] = 2 ** trial.suggest_int("batch_size_pow", 6, 9)
+        out["n_epochs"] = trial.suggest_categorical("n_epochs", [5, 10, 20])
+        out["policy_kwargs"] = {
+            "net_arch": [64, 64],
+            "log_std_init": trial.suggest_float("log_std_init", -4.0, -1.0),
+        }
+    elif algo == "sac":
+        out["policy_kwargs"] = {
+            "net_arch": [64, 64],
+            "log_std_init": trial.suggest_float("log_std_init", -4.0, -1.0),
+        }
+        out["batch_size"] = 2 ** trial.suggest_int("batch_size_pow", 6, 9)
+    else:
+        out["noise_std"] = trial.suggest_float("noise_std", 0.01, 0.3, log=True)
+        out["batch_size"] = 2 ** trial.suggest_int("batch_size_pow", 6, 9)
+    return out  # fmt: skip
+
+
+def zoo_base(env_kwargs: dict[str, Any]) -> list[float]:
+    """The residual mode's base gains of the ``zoo`` setup for a task: its best constants
+    (:data:`agents.study.sequential.BEST_CONSTANTS`; the robot family's robust gains)."""
+    from agents.study.sequential import BEST_CONSTANTS, DIGITAL, V0
+
+    kw = EnvConfig.from_env_kwargs(env_kwargs)
+    task = ("family" if kw.env_kwargs.get("robot_family") else
+            {DIGITAL: "digital", V0: "v0"}.get(kw.env_id))  # fmt: skip
+    if task is None:
+        raise ValueError(f"--setup zoo has base gains for {DIGITAL}, {V0} and the robot "
+                         f"family only, not {kw.env_id}")  # fmt: skip
+    return [float(g) for g in BEST_CONSTANTS[task][0]]
+
+
 def trial_cost(n_timesteps: int, n_train: int, n_eval: int, horizon: int) -> int:
     """ILC trials one Optuna trial may spend: one tuner run of budget ``n_timesteps``
     (training + its evaluation episode on the first evaluation seed) per training seed,
@@ -155,9 +208,15 @@ def search(
     out: Path,
     env_kwargs: dict[str, Any] | None = None,
     sampler_seed: int = 0,
+    setup: str = "default",
 ) -> dict[str, Any]:
     """Run (or resume) the search; write ``<algo>.yml`` and ``search.json``; return the
-    summary (best value and params, trials, ILC trials spent)."""
+    summary (best value and params, trials, ILC trials spent).
+
+    ``setup="zoo"`` searches :func:`sample_zoo_params` around ``agents/hyperparams/zoo``,
+    in the residual mode around :func:`zoo_base`, and scores each trained policy on
+    ``len(eval_seeds)`` seeds of the task's validation set (:func:`ilc_gym.validation_seeds`)
+    instead of ``eval_seeds``."""
     import optuna
 
     from agents.tuners.evaluate import evaluate
@@ -169,7 +228,10 @@ def search(
         raise ValueError(f"training and evaluation seeds overlap: {train_seeds}, {eval_seeds}")
     env_kwargs = dict(env_kwargs or {})
     cfg = EnvConfig.from_env_kwargs(env_kwargs)
-    base = load_hyperparams(algo, cfg.env_id)
+    if setup not in ("default", "zoo"):
+        raise ValueError(f"setup must be 'default' or 'zoo', got {setup!r}")
+    base = load_hyperparams(algo, cfg.env_id, setup=setup)
+    residual = {"base_gains": zoo_base(env_kwargs)} if setup == "zoo" else {}
     out.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     logging.getLogger("optuna").setLevel(logging.WARNING)
@@ -180,6 +242,8 @@ def search(
     )  # fmt: skip
 
     def objective(trial: optuna.Trial) -> float:
+        if setup == "zoo":
+            return zoo_objective(trial)
         hp = sample_params(algo, trial)
         trial.set_user_attr("hyperparams", _plain(hp))
         returns, spent, t_trial = [], 0, time.perf_counter()
@@ -196,6 +260,29 @@ def search(
                     if i:  # eval seed 0's episode is the one the tuner already paid for
                         spent += cfg.horizon
         except (ValueError, AssertionError) as exc:  # a combination SB3 refuses: as rl-zoo3
+            trial.set_user_attr("ilc_trials", spent)
+            trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
+            raise optuna.TrialPruned() from exc
+        trial.set_user_attr("ilc_trials", spent)
+        trial.set_user_attr("wall_time", time.perf_counter() - t_trial)
+        return float(np.mean(returns))
+
+    def zoo_objective(trial: optuna.Trial) -> float:
+        from agents.tuners.evaluate import judge
+
+        hp = sample_zoo_params(algo, trial)
+        trial.set_user_attr("hyperparams", _plain(hp))
+        returns, spent, t_trial = [], 0, time.perf_counter()
+        task = {**env_kwargs, **residual, "action_mode": "residual"}
+        try:
+            for s in train_seeds:
+                tuner = RLTuner(algo, "residual", setup="zoo", hyperparams=hp, torch_threads=1)
+                res = tuner.tune(n_timesteps, s, {**env_kwargs, **residual})
+                spent += res.trials_spent
+                v = judge(tuner.predictor, task, split="validation", n=len(eval_seeds))
+                returns.extend(v["returns"])
+                spent += v["n"] * cfg.horizon
+        except (ValueError, AssertionError) as exc:
             trial.set_user_attr("ilc_trials", spent)
             trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
             raise optuna.TrialPruned() from exc
@@ -221,8 +308,10 @@ def search(
     best = max(trials, key=lambda t: (t.value, -t.number))
     # what the search cost: every trial that ran, the refused ones included
     spent = int(sum(t.user_attrs.get("ilc_trials", 0) for t in study.trials))
-    entry = {**{k: v for k, v in base.items() if k not in best.user_attrs["hyperparams"]},
-             **best.user_attrs["hyperparams"]}  # fmt: skip
+    found = dict(best.user_attrs["hyperparams"])
+    if setup == "zoo":  # the search scored final policies; the file keeps its selection
+        found.pop("validate_every", None)
+    entry = {**{k: v for k, v in base.items() if k not in found}, **found}
     summary = {
         "algo": algo, "env_id": cfg.env_id, "n_trials": len(trials),
         "n_timesteps": n_timesteps, "train_seeds": list(train_seeds),
@@ -284,6 +373,11 @@ def _main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--eval-seeds", type=int, nargs="+", default=[2000, 2001, 2002])
     p.add_argument("--sampler-seed", type=int, default=0)
+    p.add_argument("--setup", choices=("default", "zoo"), default="default",
+                   help="zoo: search around agents/hyperparams/zoo (residual mode around the "
+                   "task's best constants; the exploration std, normalization and rollout "
+                   "length are searched too), scored on validation seeds (as many as "
+                   "--eval-seeds gives)")  # fmt: skip
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--overwrite", action="store_true", help="clear --out of another search")
     add_env_arguments(p)
@@ -292,6 +386,7 @@ def _main(argv: list[str] | None = None) -> int:
     check_int_option(args.n_trials, "--n-trials", 1, COUNT_MAX,
                      why="each trains an RL agent; more would run for weeks")  # fmt: skip
     check_int_option(args.n_timesteps, "--n-timesteps", 1, BUDGET_MAX)
+
     for option in ("--train-seeds", "--eval-seeds", "--sampler-seed"):
         check_seed_option(getattr(args, option[2:].replace("-", "_")), option)
     if set(args.train_seeds) & set(args.eval_seeds):
@@ -307,12 +402,15 @@ def _main(argv: list[str] | None = None) -> int:
     config = {"command": "rl-search", "algo": args.algo, "n_timesteps": args.n_timesteps,
               "train_seeds": args.train_seeds, "eval_seeds": args.eval_seeds,
               "sampler_seed": args.sampler_seed, "env_kwargs": env_kwargs}  # fmt: skip
+    if args.setup != "default":  # only then: earlier folders resume
+        config["setup"] = args.setup
     prepare_out(args.out, config, overwrite=args.overwrite)
     atomic_write_text(args.out / "command.txt", "ilc-gym rl-search " + shlex.join(argv) + "\n")
     try:
         s = search(args.algo, n_trials=args.n_trials, n_timesteps=args.n_timesteps,
                train_seeds=args.train_seeds, eval_seeds=args.eval_seeds, out=args.out,
-               env_kwargs=env_kwargs, sampler_seed=args.sampler_seed)  # fmt: skip
+               env_kwargs=env_kwargs, sampler_seed=args.sampler_seed,
+               setup=args.setup)  # fmt: skip
     except NoTrialCompleted as exc:
         raise UsageError("--n-timesteps", f"{exc}; every trial's training was refused (too "
                          "few --n-timesteps for its batch sizes?)") from None  # fmt: skip
