@@ -216,30 +216,80 @@ def summarize(records: dict[str, dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+TASK_TITLES = {
+    "digital": "TT3000DigitalILC-v0 (the benchmark)",
+    "v0": "TT3000ILC-v0 (deterministic: one test episode)",
+    "family": "The robot family (16 held-out draws x 3 seeds)",
+}
+
+
+def _table(rows: dict[str, Any], first: str) -> list[str]:
+    out = [
+        f"| {first} | seeds | steps | selected at | test mean | IQM [95% CI] "
+        "| vs best constants | vs switch rule |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        vb, vs = r["vs_best-constants"], r["vs_cmaes-switch"]
+        steps = "/".join(f"{s:,}" for s in sorted(set(r["train_steps"])))
+        sel = [x for x in r["selected_train_steps"] if x is not None]
+        at = (
+            "final"
+            if not sel
+            else ", ".join(f"{x // 1000}k" if x >= 1000 else "start" for x in sel)
+        )
+        se = lambda v: "" if not np.isfinite(v["se_seeds"]) else f" ± {v['se_seeds']:.3f}"  # noqa: E731
+        out.append(
+            f"| {name} | {r['n_seeds']} | {steps} | {at} | {r['mean']:.3f} "
+            f"| {r['iqm'][0]:.3f} [{r['iqm'][1]:.3f}, {r['iqm'][2]:.3f}] "
+            f"| {vb['mean']:+.3f}{se(vb)} | {vs['mean']:+.3f}{se(vs)} |"
+        )
+    return out
+
+
 def render(summary: dict[str, Any]) -> str:
-    """The Markdown report."""
-    lines = ["# RL set up by field practice, judged on the test set", ""]
-    for task, rows in summary.items():
-        lines += [f"## {task}", "",
-                  "| row | seeds | steps | test mean | IQM [95% CI] | vs best constants "
-                  "| vs switch rule |", "|---|---|---|---|---|---|---|"]  # fmt: skip
-        for name, r in rows.items():
-            vb, vs = r["vs_best-constants"], r["vs_cmaes-switch"]
-            steps = sorted(set(r["train_steps"]))
-            lines.append(
-                f"| {name} | {r['n_seeds']} | {'/'.join(f'{s:,}' for s in steps)} "
-                f"| {r['mean']:.3f} | {r['iqm'][0]:.3f} [{r['iqm'][1]:.3f}, {r['iqm'][2]:.3f}] "
-                f"| {vb['mean']:+.3f} ± {vb['se_seeds']:.3f} | {vs['mean']:+.3f} ± "
-                f"{vs['se_seeds']:.3f} |"
-            )
+    """The Markdown report: per task the zoo rows, then the digital task's ablation."""
+    lines = ["# RL set up by field practice, judged on the test set", "",
+             "Each row: training seeds, training steps (trials), the checkpoint chosen on "
+             "validation seeds (k = thousand steps), the mean test return over seeds and "
+             "episodes, its IQM with a 95 % stratified bootstrap interval, and the paired "
+             "difference with the best constants and with the fitted switch rule on the same "
+             "test episodes: the mean over training seeds ± its standard error across "
+             "seeds.", ""]  # fmt: skip
+    for task in TASKS:
+        rows = {n: r for n, r in summary.get(task, {}).items() if not n.startswith("ppo ")}
+        if not rows:
+            continue
+        r0 = next(iter(rows.values()))
+        lines += [f"## {TASK_TITLES[task]}", "",
+                  f"Best constants {r0['best-constants_mean']:.3f}, switch rule "
+                  f"{r0['cmaes-switch_mean']:.3f}"
+                  + (f", per-draw oracles {r0['oracle_mean']:.3f}" if "oracle_mean" in r0
+                     else "") + ".", ""]  # fmt: skip
+        lines += _table(rows, "agent")
         shares = {n: r["headroom_share"] for n, r in rows.items() if "headroom_share" in r}
         if shares:
             h = next(iter(shares.values()))["headroom"]
-            lines += ["", f"Share of the headroom from the robust constants to the per-draw "
-                      f"oracles ({h:+.2f}) captured:", ""]  # fmt: skip
+            lines += ["", "Share of the headroom from the robust constants to the per-draw "
+                      f"oracles ({h:+.2f}) that each agent captures (95 % bootstrap interval "
+                      "over training seeds and held-out episodes):", ""]  # fmt: skip
             for n, sh in shares.items():
                 lines.append(f"- {n}: {sh['share']:+.2f} [{sh['ci95'][0]:+.2f}, "
                              f"{sh['ci95'][1]:+.2f}]")  # fmt: skip
+        lines.append("")
+    abl = {n.removeprefix("ppo "): r for n, r in summary.get("digital", {}).items()
+           if n.startswith("ppo ")}  # fmt: skip
+    if abl:
+        order = [n for n in ABLATION if n in abl]
+        lines += [
+            "## Ablation: PPO on the benchmark, one change at a time",
+            "",
+            "From the old setup (SB3's defaults from `agents/hyperparams/ppo.yml`, the "
+            "absolute action mode) one change at a time, then all of them (`zoo`); "
+            "every variant trains equally long and is judged by its final policy.",
+            "",
+        ]
+        lines += _table({n: abl[n] for n in order}, "variant")
         lines.append("")
     return "\n".join(lines)
 
