@@ -24,6 +24,7 @@ model under ``OUT/models`` (its sha256 in the job file).
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -342,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", nargs="*", default=None, help="run only these piece keys")
     p.add_argument("--report", action="store_true",
                    help="run nothing: write the report of the runs done so far")  # fmt: skip
-    args = p.parse_args(argv)
+    argv_ = sys.argv[1:] if argv is None else list(argv)
+    args = p.parse_args(argv_)
     for opt in ("seeds", "workers", "ppo_timesteps", "offpolicy_timesteps", "ablation_timesteps"):
         if not 1 <= getattr(args, opt) <= 10**7:
             raise UsageError(f"--{opt.replace('_', '-')} must lie in [1, 10**7]")
@@ -360,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
               "ablation_seeds": args.ablation_seeds}  # fmt: skip
     with command_locks():
         prepare_out(out, config, overwrite=False)
+        atomic_write_text(out / "command.txt", "ilc-gym rl-study " + shlex.join(argv_) + "\n")
         store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
         if args.only is not None and args.report:
             raise UsageError("--only runs pieces and --report runs none: give one of them")
