@@ -362,7 +362,8 @@ def main(argv: list[str] | None = None) -> int:
               "ablation_seeds": args.ablation_seeds}  # fmt: skip
     with command_locks():
         prepare_out(out, config, overwrite=False)
-        atomic_write_text(out / "command.txt", "ilc-gym rl-study " + shlex.join(argv_) + "\n")
+        if not args.report:  # the command that runs the pieces
+            atomic_write_text(out / "command.txt", "ilc-gym rl-study " + shlex.join(argv_) + "\n")
         store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
         if args.only is not None and args.report:
             raise UsageError("--only runs pieces and --report runs none: give one of them")
