@@ -313,7 +313,10 @@ def policy_from_dict(d: dict[str, Any], *, trust_code: bool | None = None) -> Ga
     if "kind" in d:
         if d["kind"] not in _KINDS:
             raise ValueError(f"policy kind {d['kind']!r} is not one of {sorted(_KINDS)}")
-        return _KINDS[d["kind"]].from_dict(d)
+        try:
+            return _KINDS[d["kind"]].from_dict(d)
+        except KeyError as exc:  # a field of the kind is missing
+            raise ValueError(f"a {d['kind']} policy needs {exc}, got keys {sorted(d)}") from None
     trust = code_trusted() if trust_code is None else bool(trust_code)
     return _policy_class(d.get("class"), trust).from_dict(d)
 

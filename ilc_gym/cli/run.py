@@ -10,7 +10,7 @@ from ilc_gym.cli.options import add_env_option
 from ilc_gym.common.cli import Parser, UsageError, writable_file
 from ilc_gym.common.folder import atomic_write_text, check_not_owned
 from ilc_gym.common.gains import GAIN_NAMES, PAPER_GAINS
-from ilc_gym.common.validate import RUN_TRIALS_MAX
+from ilc_gym.common.validate import ENV_RANGES, RUN_TRIALS_MAX
 from ilc_gym.physics.model import FRICTION_MODELS
 from ilc_gym.sim.simulator import OPERATOR_POINTS, ILCSimulator
 
@@ -61,6 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= ns.trials <= RUN_TRIALS_MAX:
         raise UsageError("--trials", f"must be in [1, {RUN_TRIALS_MAX}] (one learning run: the "
                          f"env's bound on an episode's trials), got {ns.trials}")  # fmt: skip
+    g_max = ENV_RANGES["g_max"].high  # the largest gain any env's box holds
+    if any(not 0 <= g <= g_max for g in ns.gains):
+        raise UsageError("--gains", f"must be finite and in [0, {g_max:g}] (the largest g_max "
+                         f"of an env), got {ns.gains}")  # fmt: skip
     if ns.json is not None:
         writable_file(ns.json, "--json")
         check_not_owned(ns.json, "--json", "run", overwrite=ns.overwrite, file=True)
