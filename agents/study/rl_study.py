@@ -340,7 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ablation-timesteps", type=int, default=50_000)
     p.add_argument("--ablation-seeds", type=int, default=2, help="0: no ablation")
     p.add_argument("--workers", type=int, default=2, help="runs side by side (processes)")
-    p.add_argument("--only", nargs="*", default=None, help="run only these piece keys")
+    p.add_argument("--only", nargs="+", default=None,
+                   help="run only these runs (keys as in OUT/jobs), in this order")  # fmt: skip
     p.add_argument("--report", action="store_true",
                    help="run nothing: write the report of the runs done so far")  # fmt: skip
     argv_ = sys.argv[1:] if argv is None else list(argv)
@@ -367,8 +368,12 @@ def main(argv: list[str] | None = None) -> int:
         store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
         if args.only is not None and args.report:
             raise UsageError("--only runs pieces and --report runs none: give one of them")
-        if args.only is not None:
-            todo = [p for p in todo if p["key"] in set(args.only)]
+        if args.only is not None:  # in the order given
+            by_key = {p["key"]: p for p in todo}
+            unknown = [k for k in args.only if k not in by_key]
+            if unknown:
+                raise UsageError(f"--only: no such run in this study: {', '.join(unknown)}")
+            todo = [by_key[k] for k in dict.fromkeys(args.only)]
         left = [] if args.report else [p for p in todo if not store.done(p["key"])]
         print(f"rl-study: {len(todo) - len(left)} of {len(todo)} runs done before; "
               f"{len(left)} to run on {args.workers} workers", file=sys.stderr)  # fmt: skip
