@@ -134,3 +134,14 @@ def test_zoo_search_scores_on_validation_seeds_and_charges_them(tmp_path):
     assert s["ilc_trials_spent"] <= 200 + 2 * 40
     text = (tmp_path / "ppo.yml").read_text()
     assert "validate_every: 25000" in text  # the zoo file's checkpoint selection is kept
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_gsde_is_an_option(algo):
+    """gSDE (``use_sde``) trains in the zoo set; the answer is a finite schedule."""
+    t = RLTuner(algo, "residual", setup="zoo", torch_threads=1, hyperparams={
+        "n_timesteps": 64, "n_envs": 8, "use_sde": True, "validate_every": 0,
+        **({"n_steps": 8} if algo == "ppo" else {"learning_starts": 16})})  # fmt: skip
+    res = t.tune(200, 0, TASK)
+    assert t.model.use_sde and res.extra["train_steps"] == 64
+    assert np.isfinite(res.e_max).all() and np.isfinite(res.gains).all()
