@@ -62,9 +62,10 @@ def main(argv: list[str] | None = None) -> int:
         raise UsageError("--trials", f"must be in [1, {RUN_TRIALS_MAX}] (one learning run: the "
                          f"env's bound on an episode's trials), got {ns.trials}")  # fmt: skip
     g_max = ENV_RANGES["g_max"].high  # the largest gain any env's box holds
-    if any(not 0 <= g <= g_max for g in ns.gains):
-        raise UsageError("--gains", f"must be finite and in [0, {g_max:g}] (the largest g_max "
-                         f"of an env), got {ns.gains}")  # fmt: skip
+    for name, g in zip(GAIN_NAMES, ns.gains, strict=True):  # (NaN, < 0: the simulator's)
+        if g > g_max:
+            raise UsageError("--gains", f"{name} must be <= {g_max:g} (the largest g_max of an "
+                             f"env), got {g:g}")  # fmt: skip
     if ns.json is not None:
         writable_file(ns.json, "--json")
         check_not_owned(ns.json, "--json", "run", overwrite=ns.overwrite, file=True)
