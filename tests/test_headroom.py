@@ -96,10 +96,13 @@ def test_share_is_mean_gain_over_mean_headroom():
 
 
 def test_bad_sizes_are_refused(tmp_path):
-    with pytest.raises(SystemExit):
+    from ilc_gym.common.errors import UsageError  # exit 2 in one line under ilc-gym
+
+    with pytest.raises(UsageError, match="--n-heldout"):
         main(["--n-heldout", "0", "--out", str(tmp_path / "x")])
-    with pytest.raises(SystemExit):
+    with pytest.raises(UsageError, match="--eval-seeds"):
         main(["--eval-seeds", "0", "--out", str(tmp_path / "x")])
+    assert not (tmp_path / "x").exists()  # refused before the folder is made
 
 
 def test_meta_methods_can_be_added_on_a_rerun_and_keep_every_earlier_number(
