@@ -363,8 +363,9 @@ def main(argv: list[str] | None = None) -> int:
               "ablation_seeds": args.ablation_seeds}  # fmt: skip
     with command_locks():
         prepare_out(out, config, overwrite=False)
-        if not args.report:  # the command that runs the pieces
-            atomic_write_text(out / "command.txt", "ilc-gym rl-study " + shlex.join(argv_) + "\n")
+        if not args.report:  # the study's command: --only picks runs of it, in an order
+            cut = argv_[: argv_.index("--only")] if "--only" in argv_ else argv_
+            atomic_write_text(out / "command.txt", "ilc-gym rl-study " + shlex.join(cut) + "\n")
         store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
         if args.only is not None and args.report:
             raise UsageError("--only runs pieces and --report runs none: give one of them")
