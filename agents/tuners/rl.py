@@ -417,7 +417,7 @@ class RLTuner:
         tuned: read the hyperparameters of ``ilc-gym rl-search``
             (``agents/hyperparams/tuned/<algo>.yml``) instead of the default file; the
             tuner is then named ``<algo>-tuned``.
-        setup: the hyperparameter set (:data:`SETUPS`); ``"zoo"`` names the tuner
+        setup: the hyperparameter set (one of ``SETUPS``); ``"zoo"`` names the tuner
             ``<algo>-zoo`` and reads ``agents/hyperparams/zoo/<algo>.yml``, whose
             training-loop keys (``normalize``, ``end_is_terminal``, ``warmup``,
             ``init_at_base``, ``validate_every``, ``validation_seeds``) are applied
@@ -477,8 +477,9 @@ class RLTuner:
         self.eval_seed = int(eval_seed)
         self.verbose = int(verbose)
         self.model: BaseAlgorithm | None = None
-        #: the trained policy as a predictor of raw observations (normalized inside)
-        self.predictor: NormalizedPredictor | None = None
+        #: the trained policy as a predictor of raw observations (a
+        #: ``NormalizedPredictor``: observations normalized inside), after ``tune``
+        self.predictor: Any = None
 
     def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
         """Train within ``budget`` env steps (training + the evaluation episode) from
