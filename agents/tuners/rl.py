@@ -97,7 +97,7 @@ def load_hyperparams(
 ) -> dict:
     """The hyperparameters of ``algo`` for ``env_id`` from its YAML file.
 
-    ``path`` None reads the package's file of ``setup`` (:data:`SETUPS`): the default
+    ``path`` None reads the package's file of ``setup`` (one of ``SETUPS``): the default
     ``agents/hyperparams/<algo>.yml``, ``tuned`` the file that ``ilc-gym rl-search``
     wrote, ``agents/hyperparams/tuned/<algo>.yml`` (only the env ids it was searched
     on), or ``zoo`` the field-practice set ``agents/hyperparams/zoo/<algo>.yml``.
