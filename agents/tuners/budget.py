@@ -292,6 +292,10 @@ class BudgetedEnv:
         self.best: dict[str, Any] | None = None
         self.best_e_max: np.ndarray | None = None
         self.best_applied: np.ndarray | None = None  # a policy episode's applied gains
+        #: every logged episode's e_l^max history (and a policy episode's applied gains),
+        #: by its ``"episode"`` number: the referee's record of an answer's episode
+        self.e_max_of: dict[int, np.ndarray] = {}
+        self.applied_of: dict[int, np.ndarray] = {}
         self._vecs: dict[int, Any] = {}
         # the env's own gain space (clipping, rounding, g_max) and thresholds
         self.gain_space, self.monotone_tol, self.divergence_bound = task_constants(self.cfg)
@@ -383,6 +387,9 @@ class BudgetedEnv:
     def _keep(self, entry: dict[str, Any], e_max: object, applied: object = None) -> None:
         """Log an episode and keep it if it scores best so far (ties keep the earlier)."""
         self.log.append(entry)
+        self.e_max_of[entry["episode"]] = np.asarray(e_max, dtype=np.float64).copy()
+        if applied is not None:
+            self.applied_of[entry["episode"]] = np.asarray(applied).copy()
         if self.best is None or entry["score"] > self.best["score"]:
             self.best = entry
             self.best_e_max = np.asarray(e_max, dtype=np.float64).copy()
@@ -530,6 +537,45 @@ class BudgetedEnv:
             extra={**({"episode_seed": best["episode_seed"]} if best else {}),
                    **dict(extra or {})},
             policy=spec,
+        )  # fmt: skip
+
+    def episode_result(
+        self, answer: object, episode: int, method: str, wall_time: float,
+        extra: dict | None = None,
+    ) -> TuningResult:  # fmt: skip
+        """The result of a tuner's answer that names the episode which played it
+        (``answer`` None: that episode's own gains or policy): its e_l^max history,
+        applied gains and early end, as the referee recorded them. ``ValueError`` if no
+        logged episode has that number or it played something else."""
+        from agents.tuners.policies import ConstantGains, GainPolicy, as_policy
+
+        found = [e for e in self.log if e.get("episode") == episode]
+        if isinstance(episode, bool) or not found:
+            raise ValueError(f"{method}: the answer names episode {episode!r}, which it did not "
+                             f"play (episodes 0..{len(self.log) - 1})")  # fmt: skip
+        entry = found[-1]
+        if answer is None:
+            answer = entry.get("policy", entry.get("gains"))
+        spec = None
+        if isinstance(answer, (GainPolicy, dict)):
+            pol = as_policy(answer)
+            spec = pol.to_dict()
+            if isinstance(pol, ConstantGains):
+                answer, spec = pol.value, None
+        if spec is None:
+            g = validate_gains(answer, parameter="the tuner's answer")
+            played = entry.get("gains") == [float(x) for x in g]
+        else:
+            played = entry.get("policy") == spec
+        if not played:
+            raise ValueError(f"{method}: episode {episode} did not play the answer")
+        k = entry["episode"]
+        return TuningResult(
+            method=method, seed=self.seed,
+            gains=self.applied_of[k] if spec is not None else g,
+            e_max=self.e_max_of[k], diverged_at=entry["diverged_at"], trials_spent=self.spent,
+            budget=self.budget, wall_time=wall_time, log=self.log,
+            extra={"episode_seed": entry["episode_seed"], **dict(extra or {})}, policy=spec,
         )  # fmt: skip
 
 

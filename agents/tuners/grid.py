@@ -13,24 +13,23 @@ Fitting the budget: a full grid with k = m + 1 levels per gain costs
 k^4 * horizon trials. The levels are grown one gain at a time, round robin in the
 order Kv, Kp, Lv, Lp (most to least influential in Fig. 6-7), while the product of
 level counts times the horizon stays within the budget. Every grid point is one
-constant-gain episode of ``horizon`` trials on the batched vector env
-(:class:`agents.tuners.budget.BudgetedEnv`, ``chunk`` episodes per batch, episode k reset
-with :func:`agents.tuners.budget.episode_seed` (seed, k)); the best point by the env's
-return wins, ties going to the earlier point. Deterministic for a given seed (and
+constant-gain episode of ``horizon`` trials on the batched vector env, played
+through the refereed task (:class:`agents.tuners.plugins.Task`, ``chunk`` episodes per
+batch, episode k reset with :func:`agents.tuners.budget.episode_seed` (seed, k)); the
+best point by the env's return wins (the referee's choice when the answer is none),
+ties going to the earlier point. Deterministic for a given seed (and
 for any seed when the env has no random draws).
 """
 
 from __future__ import annotations
 
 import itertools
-import time
 from dataclasses import asdict, dataclass
-from typing import Any
 
 import numpy as np
 
-from agents.tuners.budget import BudgetedEnv
-from agents.tuners.protocol import BudgetExceeded, TuningResult
+from agents.tuners.plugins import Answer, SearchTuner, Task
+from agents.tuners.protocol import BudgetExceeded
 from ilc_gym.common.gains import GainSpace
 
 __all__ = [
@@ -109,7 +108,7 @@ def grid_points(
     return np.array(list(itertools.product(*axes)), dtype=np.float64)
 
 
-class GridTuner:
+class GridTuner(SearchTuner):
     """Exhaustive search of the largest log-spaced grid that fits the budget."""
 
     name = "grid"
@@ -118,18 +117,17 @@ class GridTuner:
         self.config = config or GridConfig()
         self.levels = levels
 
-    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
-        t0 = time.perf_counter()
-        with BudgetedEnv(env_kwargs, budget, seed) as benv:
-            levels = self.levels or levels_for_budget(budget, benv.horizon, self.config.max_levels)
-            pts = grid_points(levels, self.config, benv.gain_space)
-            if not benv.can_afford(len(pts)):
-                raise BudgetExceeded(
-                    f"grid of {len(pts)} points x {benv.horizon} trials exceeds budget {budget}"
-                )
-            for start in range(0, len(pts), self.config.chunk):
-                benv.evaluate(pts[start : start + self.config.chunk])
-            return benv.result(
-                self.name, time.perf_counter() - t0,
-                extra={"levels": list(levels), "n_points": len(pts), "config": asdict(self.config)},
-            )  # fmt: skip
+    def search(self, task: Task) -> Answer:
+        """Every grid point, ``chunk`` per batch; the answer is the best point played."""
+        budget = task.budget
+        levels = self.levels or levels_for_budget(budget, task.horizon, self.config.max_levels)
+        pts = grid_points(levels, self.config, task.gain_space)
+        if len(pts) > task.max_episodes:
+            raise BudgetExceeded(
+                f"grid of {len(pts)} points x {task.horizon} trials exceeds budget {budget}"
+            )
+        for start in range(0, len(pts), self.config.chunk):
+            task.evaluate_gains(pts[start : start + self.config.chunk])
+        return Answer(
+            extra={"levels": list(levels), "n_points": len(pts), "config": asdict(self.config)}
+        )

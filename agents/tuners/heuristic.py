@@ -1,10 +1,10 @@
 """The paper's manual tuning heuristic (section 4) as a scripted, deterministic procedure.
 
 Every candidate is one constant-gain episode of ``horizon`` trials on the env, from
-u_0 = 0 (:class:`agents.tuners.budget.BudgetedEnv`, so it costs ``horizon`` env trials and
-meets the env's noise and limits). The paper's procedure is "raise a gain until the
-stated criterion holds"; here each gain climbs a ladder and the criterion ends the
-climb:
+u_0 = 0, played through the refereed task (:class:`agents.tuners.plugins.Task`, so it
+costs ``horizon`` env trials and meets the env's noise and limits). The paper's
+procedure is "raise a gain until the stated criterion holds"; here each gain climbs a
+ladder and the criterion ends the climb:
 
 1. **zeros**: all four gains zero (the paper's first simulation, Fig. 5).
 2. **feedback** (Kp, then Kv; Lp = Lv = 0, Fig. 6): a gain climbs its ladder from its
@@ -53,19 +53,19 @@ paper's value is reachable by the rule instead of by eye. Kv, Lp, Lv: (1, 2, 4, 
 
 Every run is charged to the budget (a rung a later round revisits with the same
 gains is not run again); when the next run does not fit, the heuristic stops and
-returns its current choice (``extra["out_of_budget"]``).
+answers its current choice (``extra["out_of_budget"]``), with the episode that played
+it (:class:`agents.tuners.plugins.Answer`).
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from agents.tuners.budget import BudgetedEnv
-from agents.tuners.protocol import BudgetExceeded, TuningResult
+from agents.tuners.plugins import Answer, SearchTuner, Task
+from agents.tuners.protocol import BudgetExceeded
 
 __all__ = ["HeuristicConfig", "HeuristicTuner", "ladder"]
 
@@ -117,7 +117,7 @@ def _rate(e: np.ndarray) -> float:
     return float(np.mean(np.log10(np.maximum(e, 1e-300))))
 
 
-class HeuristicTuner:
+class HeuristicTuner(SearchTuner):
     """The paper's staged tuning procedure on the env (see the module docstring)."""
 
     name = "heuristic"
@@ -125,18 +125,14 @@ class HeuristicTuner:
     def __init__(self, config: HeuristicConfig | None = None) -> None:
         self.config = config or HeuristicConfig()
 
-    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
-        t0 = time.perf_counter()
-        with BudgetedEnv(env_kwargs, budget, seed) as benv:
-            if not benv.can_afford():
-                raise BudgetExceeded(
-                    f"heuristic: budget {budget} < one run of {benv.horizon} trials"
-                )
-            return self._tune(benv, t0)
-
-    def _tune(self, benv: BudgetedEnv, t0: float) -> TuningResult:
+    def search(self, task: Task) -> Answer:
+        """The staged procedure on ``task``; answers its choice and the episode of it."""
+        if task.max_episodes < 1:
+            raise BudgetExceeded(
+                f"heuristic: budget {task.budget} < one run of {task.horizon} trials"
+            )
         c = self.config
-        g_max = benv.gain_space.g_max
+        g_max = task.gain_space.g_max
         ladders = [ladder(r, g_max) for r in (c.kp_rungs, c.kv_rungs, c.lp_rungs, c.lv_rungs)]
         hist: dict[int, np.ndarray] = {}  # episode -> e_l^max history (decisions only)
         stages: list[dict[str, Any]] = []
@@ -147,11 +143,12 @@ class HeuristicTuner:
         def run(gains: list[float], stage: str) -> dict[str, Any]:
             if tuple(gains) in seen:  # a later round revisits a rung: the same candidate
                 return seen[tuple(gains)]
-            if not benv.can_afford():
+            if task.max_episodes < 1:
                 raise _OutOfBudget
-            ep, (entry,) = benv.evaluate(np.asarray(gains, dtype=np.float64)[None])
+            ep, (entry,) = task.run(np.asarray(gains, dtype=np.float64)[None])
             entry["stage"] = stage
             entry["saturated"] = bool(ep.saturated[0])
+            task.note(entry["episode"], stage=stage, saturated=entry["saturated"])
             hist[entry["episode"]] = ep.e_max[0]
             seen[tuple(gains)] = entry
             return entry
@@ -230,22 +227,14 @@ class HeuristicTuner:
         except _OutOfBudget:
             out_of_budget = True
             current = state["cur"]
-        return TuningResult(
-            method=self.name,
-            seed=benv.seed,
-            gains=np.asarray(current["gains"], dtype=np.float64),
-            e_max=np.asarray(hist[current["episode"]], dtype=np.float64),
-            diverged_at=current["diverged_at"],
-            trials_spent=benv.spent,
-            budget=benv.budget,
-            wall_time=time.perf_counter() - t0,
-            log=benv.log,
+        return Answer(
+            np.asarray(current["gains"], dtype=np.float64),
+            episode=current["episode"],
             extra={
                 "config": asdict(c),
                 "ladders": [list(lad) for lad in ladders],
                 "stages": stages,
                 "accepted": bool(admissible(current)),
                 "out_of_budget": out_of_budget,
-                "episode_seed": current["episode_seed"],
             },
         )

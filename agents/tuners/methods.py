@@ -8,8 +8,11 @@ schedule and a closed-loop switch rule on training seeds (:mod:`agents.tuners.se
 Optuna and the RL agents are imported when asked for (they need the ``tune``
 and ``rl`` extras). Any other method is a tuner from outside the package
 (:mod:`agents.tuners.plugins`): ``module.path:Name``, an installed entry point of the
-group ``ilc_gym.tuners``, or (in Python) a tuner class or object, run by the referee
-within its budget.
+group ``ilc_gym.tuners``, or (in Python) a tuner class or object.
+
+Every tuner but the RL agents, built-in or not, has ``search(task)`` and is run by the
+same referee (:func:`agents.tuners.plugins.referee`), whose count of trials is the
+result's; the RL agents train on their own vector env (:mod:`agents.tuners.rl`).
 """
 
 from __future__ import annotations
@@ -83,16 +86,13 @@ def make_tuner(
     hyperparameters of ``agents/hyperparams/tuned/<algo>.yml`` (``ilc-gym rl-search``).
 
     Any other ``method`` is an outside tuner (:func:`agents.tuners.plugins.load_tuner`):
-    a ``module.path:Name`` or entry-point spec, a class or an object. A class or object
-    of the built-in protocol (``tune(budget, seed, env_kwargs)``, no ``search``) given in
-    Python is returned as it is (instantiated if a class)."""
+    a ``module.path:Name`` or entry-point spec, a class or an object, with
+    ``search(task)`` (a subclass of a built-in tuner has it); anything else, e.g. an
+    object with only ``tune(budget, seed, env_kwargs)``, is refused with a
+    ``ValueError``."""
     if not isinstance(method, str) or method not in METHODS:
         from agents.tuners.plugins import load_tuner
 
-        if not isinstance(method, str):
-            method = method() if isinstance(method, type) else method
-            if callable(getattr(method, "tune", None)) and not hasattr(method, "search"):
-                return method  # a tuner of the built-in protocol, given in Python
         return load_tuner(method)  # type: ignore[return-value]
     if method == "heuristic":
         from agents.tuners.heuristic import HeuristicTuner
@@ -134,19 +134,24 @@ def run_tuner(
     rl_overrides: dict[str, Any] | None = None,
     tensorboard: str | Path | None = None,
 ) -> TuningResult:
-    """Build the tuner, run it and check it kept to its budget.
+    """Build the tuner, run it through the referee and return the referee's result.
 
-    An outside tuner (a ``search(task)`` tuner: a spec, class or object) is run by the
-    referee, :func:`agents.tuners.plugins.referee`, which enforces the budget itself; its
-    result's method is the spec, or the object's ``name``. A built-in (or any object
-    with ``tune(budget, seed, env_kwargs)``) opens its own budgeted env.
+    Every tuner with ``search(task)`` (the built-in heuristic, grid, Optuna and
+    sequential tuners, and any outside one: a spec, class or object) is run by
+    :func:`agents.tuners.plugins.referee`, which builds the task, enforces the budget and
+    counts the trials: the result's ``trials_spent`` is the referee's count, never the
+    tuner's. Its method is the built-in id's name, the spec, or the object's ``name``.
+    An object without ``search`` (e.g. one that reports its own result from
+    ``tune(budget, seed, env_kwargs)``) is refused with a ``ValueError``. The RL agents
+    train on their own vector env and count their trials through
+    :func:`agents.tuners.budget.count_refereed` (:mod:`agents.tuners.rl`).
 
     Every result's ``extra["unrefereed_trials"]`` is the number of trials the process's
     simulators ran (:func:`ilc_gym.sim.ledger.trials_run`) from building the tuner to its
     answer beyond those of its budgeted episodes (at most the budget): 0 for a tuner that
     simulates only through its budget, the trials of any env or simulator of its own
     otherwise."""
-    from agents.tuners.budget import refereed_trials
+    from agents.tuners.plugins import referee
     from ilc_gym.sim import ledger
 
     start = ledger.trials_run()
@@ -154,19 +159,31 @@ def run_tuner(
         method, action_mode=action_mode, out_dir=out_dir, storage=storage,
         rl_overrides=rl_overrides, tensorboard=tensorboard,
     )  # fmt: skip
-    if callable(getattr(tuner, "search", None)):
-        from agents.tuners.plugins import referee
-
+    if isinstance(method, str) and method in RL_METHODS:
+        res = _run_rl(tuner, budget, seed, env_kwargs, start)
+    else:
         built = ledger.trials_run() - start  # simulated while the tuner was built
-        label = method if isinstance(method, str) else getattr(tuner, "name", type(tuner).__name__)
+        if isinstance(method, str):
+            label = tuner.name if method in METHODS else method
+        else:
+            label = getattr(tuner, "name", type(tuner).__name__)
         res = referee(tuner, budget, seed, env_kwargs, label)
         res.extra["unrefereed_trials"] += built
-    else:
-        counted = refereed_trials()
-        res = tuner.tune(budget, seed, env_kwargs)
-        counted = min(refereed_trials() - counted, int(budget))
-        res.extra["unrefereed_trials"] = ledger.trials_run() - start - counted
     if res.trials_spent > budget:
         raise RuntimeError(f"{method} spent {res.trials_spent} > budget {budget}")
     res.extra["env_kwargs"] = dict(env_kwargs)
+    return res
+
+
+def _run_rl(tuner: Any, budget: int, seed: int, env_kwargs: dict[str, Any],
+            start: int) -> TuningResult:  # fmt: skip
+    """A built-in RL agent's run (:class:`agents.tuners.rl.RLTuner`), its simulated
+    trials checked against the process's ledger."""
+    from agents.tuners.budget import refereed_trials
+    from ilc_gym.sim import ledger
+
+    counted = refereed_trials()
+    res = tuner.tune(budget, seed, env_kwargs)
+    counted = min(refereed_trials() - counted, int(budget))
+    res.extra["unrefereed_trials"] = ledger.trials_run() - start - counted
     return res

@@ -4,10 +4,11 @@ Search space: the env's normalized action a in [-1, 1]^4 (the same space an
 absolute-mode RL agent acts in), mapped to gains by :class:`ilc_gym.common.gains.GainSpace`,
 so 0 is reachable and the spacing is logarithmic; the env's own gain space (its
 ``g_max`` and ``decades``) is used. Objective (maximized): the env's return of one
-constant-gain episode of ``horizon`` trials (:class:`agents.tuners.budget.BudgetedEnv`;
-Optuna trial k is episode k, reset with :func:`agents.tuners.budget.episode_seed` (seed,
-k)). Each Optuna trial costs ``horizon`` env trials, so a budget B allows
-B // horizon of them.
+constant-gain episode of ``horizon`` trials, played through the refereed task
+(:class:`agents.tuners.plugins.Task`; Optuna trial k is episode k, reset with
+:func:`agents.tuners.budget.episode_seed` (seed, k)). Each Optuna trial costs
+``horizon`` env trials, so a budget B allows B // horizon of them; the answer is the
+best episode played (the referee's choice).
 
 The ``"gp"`` sampler is Bayesian optimization with a Gaussian process
 (``optuna.samplers.GPSampler``, Optuna >= 3.6; needs torch and scipy, which the RL
@@ -22,8 +23,9 @@ work:
 - the study name holds everything that defines the study (method, seed, budget, the
   sampler's settings and a hash of the env config), so a study is only ever resumed
   by the same search;
-- a rerun resumes: trials already in the study are replayed into the result (not
-  simulated again) and only the rest of the budget is run. Every trial that was
+- a rerun resumes: trials already in the study are replayed into the result (charged
+  by the task, :meth:`~agents.tuners.plugins.Task.replay`, not simulated again) and only
+  the rest of the budget is run. Every trial that was
   charged counts: finished ones, and trials left RUNNING by a killed process, which
   are marked FAIL and re-run with the same parameters, within the same budget
   (``budget // horizon`` Optuna trials in all, across every interruption);
@@ -61,8 +63,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.tuners.budget import BudgetedEnv
-from agents.tuners.protocol import BudgetExceeded, EnvConfig, TuningResult
+from agents.tuners.plugins import Answer, SearchTuner, Task
+from agents.tuners.protocol import BudgetExceeded, EnvConfig
 from ilc_gym.common.gains import GAIN_NAMES
 
 __all__ = ["SAMPLERS", "OptunaTuner", "StudyBusy", "config_hash"]
@@ -167,7 +169,7 @@ def _open_storage(url: str, attempts: int = 10) -> Any:
     raise AssertionError("unreachable")
 
 
-class OptunaTuner:
+class OptunaTuner(SearchTuner):
     """Optuna study over the four gains.
 
     Args:
@@ -221,26 +223,22 @@ class OptunaTuner:
         # optuna's default start: the centre of the space (a = 0, gains ~0.61), sigma = range / 6
         return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
 
-    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
+    def search(self, task: Task) -> Answer:
+        """The study on ``task`` (resumed if stored); the answer is the best episode."""
         import optuna
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         logging.getLogger("optuna").setLevel(logging.WARNING)
-        t0 = time.perf_counter()
-        with BudgetedEnv(env_kwargs, budget, seed) as benv:
-            return self._tune(benv, budget, seed, t0)
-
-    def _tune(self, benv: BudgetedEnv, budget: int, seed: int, t0: float) -> TuningResult:
-        import optuna
-
-        n_opt = budget // benv.horizon
+        budget, seed = task.budget, task.seed
+        n_opt = budget // task.horizon
         if n_opt < 1:
-            raise BudgetExceeded(f"{self.name}: budget {budget} < one run of {benv.horizon} trials")
+            raise BudgetExceeded(f"{self.name}: budget {budget} < one run of {task.horizon} trials")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be an integer >= 0 (Optuna's samplers), got {seed!r}")
-        space = benv.gain_space
+        space = task.gain_space
         url = self._storage_url()
-        name = self.study_name or self.default_study_name(seed, budget, benv.cfg)
+        cfg = EnvConfig(env_kwargs=task.env_kwargs, horizon=task.horizon, env_id=task.env_id)
+        name = self.study_name or self.default_study_name(seed, budget, cfg)
         # Ctrl-C is deferred from opening the storage to releasing the lock: an interrupt
         # landing inside SQLAlchemy can leave a connection half reset (and it logs a
         # traceback); the trial under way finishes, then KeyboardInterrupt is raised
@@ -254,12 +252,13 @@ class OptunaTuner:
                     study_name=name, storage=storage, sampler=self._make_sampler(seed),
                     direction="maximize", load_if_exists=True,
                 )  # fmt: skip
-                n_charged = self._replay(study, benv)
+                n_charged = self._replay(study, task)
 
                 def objective(trial: optuna.Trial) -> float:
                     a = np.array([trial.suggest_float(n, -1.0, 1.0) for n in GAIN_NAMES])
-                    ep, (entry,) = benv.evaluate(space.to_gains(a)[None])
+                    ep, (entry,) = task.run(space.to_gains(a)[None])
                     entry["optuna_trial"] = trial.number
+                    task.note(entry["episode"], optuna_trial=trial.number)
                     # what a resume replays without simulating again
                     trial.set_user_attr("run", {"entry": entry, "e_max": ep.e_max[0].tolist()})
                     if lock is not None:
@@ -287,13 +286,10 @@ class OptunaTuner:
             interrupted = pending.is_set()
         if interrupted:
             raise KeyboardInterrupt
-        return benv.result(
-            self.name, time.perf_counter() - t0,
-            extra={"storage": url, "study_name": name, "n_optuna_trials": n_opt},
-        )  # fmt: skip
+        return Answer(extra={"storage": url, "study_name": name, "n_optuna_trials": n_opt})
 
     @staticmethod
-    def _replay(study: Any, benv: BudgetedEnv) -> int:
+    def _replay(study: Any, task: Task) -> int:
         """Charge and log the trials already in the study; the number charged.
 
         Finished trials are replayed from their stored run (no simulation). Trials left
@@ -308,14 +304,14 @@ class OptunaTuner:
                 study._storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
                 if t.params:
                     study.enqueue_trial(t.params, skip_if_exists=False)
-                benv.charge_lost()
+                task.charge_lost()
                 n += 1
             elif t.state == TrialState.COMPLETE and "run" in t.user_attrs:
                 run = t.user_attrs["run"]
-                benv.charge_replayed(run["entry"], np.asarray(run["e_max"]))
+                task.replay(run["entry"], np.asarray(run["e_max"]))
                 n += 1
             elif t.state in (TrialState.FAIL, TrialState.COMPLETE, TrialState.PRUNED):
-                benv.charge_lost()  # charged when it ran; nothing to replay
+                task.charge_lost()  # charged when it ran; nothing to replay
                 n += 1
         return n
 

@@ -46,20 +46,25 @@ import copy
 import importlib
 import inspect
 import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.tuners.budget import BudgetedEnv, training_seed
+from agents.tuners.budget import BudgetedEnv, Episodes, training_seed
 from agents.tuners.protocol import BudgetExceeded, TuningResult
 from ilc_gym.envs.splits import HELD_OUT_START
 from ilc_gym.sim import ledger
 
 __all__ = [
     "ENTRY_POINT_GROUP",
+    "REFEREE_EXTRA",
+    "Answer",
     "BudgetSpent",
+    "SearchTuner",
     "Task",
     "TaskTuner",
     "load_tuner",
@@ -79,11 +84,53 @@ class BudgetSpent(BudgetExceeded):
 
 @runtime_checkable
 class TaskTuner(Protocol):
-    """A tuner from outside the package: plays episodes on ``task`` within its budget."""
+    """A tuner: plays episodes on ``task`` within its budget and answers (every built-in
+    tuner and every outside one)."""
 
     name: str
 
     def search(self, task: Task) -> object | None: ...
+
+
+#: the keys of a result's ``extra`` that only the referee writes
+REFEREE_EXTRA = ("episode_seed", "env_kwargs", "stopped", "tuner", "unrefereed_trials")
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What ``search`` may return in place of bare gains, a gain policy or None.
+
+    ``value``: the answer (gains (4,), a gain policy or its dict; None: the best-scoring
+    episode played, or with ``episode`` that episode's own gains or policy).
+    ``episode``: the ``"episode"`` number (in ``task.history``) of the episode that
+    played the answer, whose e_l^max history the result then shows (without it, the
+    result shows the best-scoring episode that played the answer if that is the best
+    episode of the run). ``extra``: the tuner's notes, kept in ``result.extra``; the
+    keys of :data:`REFEREE_EXTRA` are the referee's and refused.
+    """
+
+    value: object | None = None
+    episode: int | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+class SearchTuner:
+    """Base of the built-in tuners: a ``name`` and ``search(task)``, like any tuner.
+
+    :meth:`tune` is a shortcut for :func:`agents.tuners.methods.run_tuner` of the tuner
+    itself: the referee builds the task, runs ``search`` and counts the trials. A
+    subclass is a tuner of its own (``--method module.path:Name``)."""
+
+    name: str = "tuner"
+
+    def search(self, task: Task) -> object | None:
+        raise NotImplementedError
+
+    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any] | None) -> TuningResult:
+        """``run_tuner(self, budget, seed, env_kwargs)``: refereed, within ``budget``."""
+        from agents.tuners.methods import run_tuner
+
+        return run_tuner(self, budget, seed, dict(env_kwargs or {}))
 
 
 def _play_seed(seed: object) -> int:
@@ -124,14 +171,39 @@ def _task_ops(benv: BudgetedEnv) -> MappingProxyType:
     def max_episodes() -> int:
         return benv.remaining // horizon
 
-    def evaluate_gains(gains: object) -> np.ndarray:
+    def run(gains: object) -> tuple[Episodes, list[dict[str, Any]]]:
         g = np.atleast_2d(np.asarray(gains, dtype=np.float64))
         refuse_if_stopped()
         fit = min(len(g), max_episodes())
-        returns = benv.evaluate(g[:fit])[0].returns if fit else np.zeros(0)
-        if fit < len(g):  # the tuner overspends: stopped here, charged the whole budget
+        if fit < len(g):  # the tuner overspends: what fits runs, then it is stopped
+            if fit:
+                benv.evaluate(g[:fit])
             stop(len(g), fit)
-        return returns
+        ep, entries = benv.evaluate(g)
+        return copy.deepcopy(ep), copy.deepcopy(entries)
+
+    def note(episode: int, fields: dict[str, Any]) -> None:
+        found = [e for e in benv.log if e.get("episode") == episode]
+        if isinstance(episode, bool) or not found:
+            raise ValueError(f"note: no episode {episode!r} in the history")
+        entry = found[-1]
+        taken = sorted(k for k in fields if k in entry)
+        if taken:
+            raise ValueError(f"note: {', '.join(map(repr, taken))} already in episode "
+                             f"{episode}'s entry (the referee's record)")  # fmt: skip
+        entry.update(copy.deepcopy(fields))
+
+    def replay(entry: dict[str, Any], e_max: object) -> None:
+        refuse_if_stopped()
+        if max_episodes() < 1:
+            stop(1, 0)
+        benv.charge_replayed(copy.deepcopy(dict(entry)), np.asarray(e_max, dtype=np.float64))
+
+    def charge_lost() -> None:
+        refuse_if_stopped()
+        if max_episodes() < 1:
+            stop(1, 0)
+        benv.charge_lost()
 
     def play(policies: list[object], seeds: list[int] | None) -> np.ndarray:
         chosen = None if seeds is None else [_play_seed(x) for x in seeds]
@@ -151,7 +223,8 @@ def _task_ops(benv: BudgetedEnv) -> MappingProxyType:
         "constant": constants.__getitem__, "spent": lambda: benv.spent,
         "remaining": lambda: benv.remaining, "max_episodes": max_episodes,
         "history": lambda: copy.deepcopy(benv.log), "stopped": lambda: stopped,
-        "evaluate_gains": evaluate_gains, "play": play, "close": benv.close,
+        "env_kwargs": lambda: copy.deepcopy(benv.cfg.env_kwargs), "run": run, "note": note,
+        "replay": replay, "charge_lost": charge_lost, "play": play, "close": benv.close,
     })  # fmt: skip
 
 
@@ -235,6 +308,13 @@ class Task:
     def history(self) -> list[dict[str, Any]]:
         return self._ops["history"]()
 
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """A copy of the task's env kwargs (the env's registered defaults merged under the
+        given ones, without ``env_id``): what defines the task, e.g. to name a stored
+        search after it."""
+        return self._ops["env_kwargs"]()
+
     def evaluate(self, actions: object) -> np.ndarray:
         """Returns (B,) of B constant-action episodes, actions (B, 4) or (4,) in [-1, 1]
         (the env's absolute action mode; clipped to the box). Costs B * horizon trials."""
@@ -252,7 +332,33 @@ class Task:
         """Returns (B,) of B constant-gain episodes, gains (B, 4) (Kp, Kv, Lp, Lv) in the
         env's box [0, g_max]. Costs B * horizon trials; see the module docstring for a
         batch that does not fit."""
-        return self._ops["evaluate_gains"](gains)
+        return self.run(gains)[0].returns
+
+    def run(self, gains: object) -> tuple[Episodes, list[dict[str, Any]]]:
+        """:meth:`evaluate_gains` in full: the episodes as the env reported them
+        (:class:`~agents.tuners.budget.Episodes`: returns, e_l^max histories, applied
+        gains, saturation and early ends) and their history entries (copies). Costs
+        and stops as :meth:`evaluate_gains` does."""
+        return self._ops["run"](gains)
+
+    def note(self, episode: int, **fields: Any) -> None:
+        """Add the tuner's own fields (e.g. the stage of a staged procedure) to the
+        history entry of an episode it played (its ``"episode"`` number); a field the
+        entry already has is the referee's record and is refused (``ValueError``)."""
+        self._ops["note"](episode, fields)
+
+    def replay(self, entry: dict[str, Any], e_max: object) -> None:
+        """Charge and log an episode that this same search played in an earlier,
+        interrupted run (a resumed study), without running it again: ``entry`` is the
+        history entry it had and ``e_max`` its e_l^max history. It costs ``horizon``
+        trials like a played episode, and the next fresh episode gets the seed it would
+        have had in an uninterrupted run."""
+        self._ops["replay"](entry, e_max)
+
+    def charge_lost(self) -> None:
+        """Charge an episode of an earlier, interrupted run that left no result
+        (``horizon`` trials; the episode counter advances)."""
+        self._ops["charge_lost"]()
 
     def training_seeds(self, n: int) -> list[int]:
         """``n`` reset seeds to fit a policy on, the same for every candidate (common
@@ -364,10 +470,22 @@ def referee(
     finally:
         simulated = ledger.trials_run() - start
         benv.close()
+    episode = None
+    notes: dict[str, Any] = {}
+    if isinstance(answer, Answer):
+        answer, episode, notes = answer.value, answer.episode, dict(answer.extra)
+        taken = sorted(k for k in notes if k in REFEREE_EXTRA)
+        if taken:
+            raise ValueError(f"{method}: the answer's extra may not set {', '.join(taken)} "
+                             "(the referee's)")  # fmt: skip
     extra = {
+        **notes,
         "tuner": getattr(tuner, "name", type(tuner).__name__), "stopped": ops["stopped"](),
         "unrefereed_trials": simulated - min(benv.trials_run, int(budget)),
     }  # fmt: skip
+    wall = time.perf_counter() - t0
+    if episode is not None:  # the answer and the episode that played it
+        return benv.episode_result(answer, episode, method, wall, extra=extra)
     if answer is not None:  # the tuner's own answer: gains or a policy
-        return benv.answer_result(answer, method, time.perf_counter() - t0, extra=extra)
-    return benv.result(method, time.perf_counter() - t0, extra=extra)
+        return benv.answer_result(answer, method, wall, extra=extra)
+    return benv.result(method, wall, extra=extra)

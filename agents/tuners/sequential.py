@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.tuners.plugins import SearchTuner
 from agents.tuners.policies import ConstantGains, GainPolicy, PhaseSchedule, SwitchRule
 
 __all__ = ["KINDS", "SequentialConfig", "SequentialTuner", "decode"]
@@ -81,7 +82,7 @@ def decode(kind: str, x: np.ndarray, space: Any, horizon: int, e_floor: float) -
     return SwitchRule(g[0], g[1], e_floor * 10.0 ** (THRESHOLD_DECADES * u))
 
 
-class SequentialTuner:
+class SequentialTuner(SearchTuner):
     """CMA-ES on the mean training return of a constant, two-phase or switch-rule policy
     (module docstring). A refereed tuner: ``search(task)`` returns its answer."""
 
