@@ -1,7 +1,7 @@
 """Tuning policies for the ilc-gym tasks and their comparison.
 
-One protocol (:mod:`agents.tuners.protocol`): every tuner is called as
-``tuner.tune(budget, seed, env_kwargs)`` and returns a :class:`TuningResult`, scored by
+One protocol (:mod:`agents.tuners.protocol`): every tuner has ``search(task)`` and is
+run by the referee (:func:`run_tuner`), which returns a :class:`TuningResult`, scored by
 one referee: :func:`judge` on the task's held-out test set (:mod:`ilc_gym.envs.splits`),
 :func:`evaluate` for one display episode. The tuners and the referee are importable from here
 (``agents.GridTuner``), wherever their modules live; the optional ones (Optuna, the RL

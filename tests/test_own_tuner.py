@@ -15,9 +15,13 @@ import numpy as np
 import pytest
 
 from agents.study.jobstore import read_job_file
+from agents.tuners import plugins
 from agents.tuners.grid import GridTuner
-from agents.tuners.methods import check_method, run_tuner
-from agents.tuners.plugins import BudgetSpent, Task, load_tuner
+from agents.tuners.heuristic import HeuristicTuner
+from agents.tuners.methods import METHODS, RL_METHODS, check_method, make_tuner, run_tuner
+from agents.tuners.plugins import BudgetSpent, SearchTuner, Task, load_tuner
+from agents.tuners.protocol import TuningResult
+from ilc_gym.sim import ledger
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "ilc_gym_random_tuner"
@@ -82,7 +86,7 @@ def test_the_python_api_takes_a_class_an_object_or_a_spec_alike(example_on_path)
     for r in runs[1:]:
         np.testing.assert_array_equal(r.gains, runs[0].gains)
         assert [e["score"] for e in r.log] == [e["score"] for e in runs[0].log]
-    assert run_tuner(GridTuner(), 20, 0, ENV).method == "grid"  # the built-in protocol too
+    assert run_tuner(GridTuner(), 20, 0, ENV).method == "grid"  # a built-in one alike
 
 
 def test_task_refuses_what_the_env_box_refuses():
@@ -119,6 +123,126 @@ def test_cli_refuses_a_bad_method_in_one_line_before_any_work(tmp_path, cmd):
                        capture_output=True, text=True, env=_env(), timeout=120)  # fmt: skip
     assert p.returncode == 2
     assert len(p.stderr.strip().splitlines()) == 1 and "--method" in p.stderr
+    assert not out.exists()
+
+
+# -- one protocol: built-in tuners, their subclasses, and no self-reported count --------
+#: a module of tuners that subclass built-in ones, as a user would write them
+SUBCLASSES = """
+from agents.tuners.grid import GridTuner
+from agents.tuners.heuristic import HeuristicTuner
+
+
+class CoarseGrid(GridTuner):
+    name = "coarse-grid"
+
+    def __init__(self):
+        super().__init__(levels=(1, 2, 1, 1))
+
+
+class HeuristicPlayedTwice(HeuristicTuner):
+    name = "heuristic-played-twice"
+
+    def search(self, task):
+        answer = super().search(task)
+        if task.max_episodes:  # play its answer once more, with what is left
+            task.evaluate_gains([answer.value])
+        return answer
+"""
+
+
+@pytest.fixture
+def subclasses(tmp_path, monkeypatch) -> Path:
+    (tmp_path / "my_subclasses.py").write_text(SUBCLASSES)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path
+
+
+class ReportsItsOwnCount:
+    """Reports its own result from ``tune``, claiming it spent nothing and answering
+    gains it never paid for."""
+
+    name = "reports-its-own-count"
+
+    def tune(self, budget: int, seed: int, env_kwargs: dict) -> TuningResult:
+        return TuningResult(method=self.name, seed=seed, gains=np.array([1.0, 8.0, 2.0, 8.0]),
+                            e_max=np.zeros(0), trials_spent=0, budget=budget,
+                            wall_time=0.0)  # fmt: skip
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if m not in RL_METHODS])
+def test_every_built_in_tuner_but_rl_is_a_search_tuner(method):
+    tuner = make_tuner(method)
+    assert isinstance(tuner, SearchTuner) and load_tuner(tuner) is tuner
+
+
+@pytest.mark.parametrize("method", ["heuristic", "grid", "optuna-tpe", "cmaes-constant"])
+def test_a_built_in_tuner_runs_through_the_referee_whose_count_is_the_result(method, monkeypatch):
+    calls = []
+    real = plugins.referee
+
+    def referee(tuner, budget, seed, env_kwargs, label):
+        calls.append(label)
+        return real(tuner, budget, seed, env_kwargs, label)
+
+    monkeypatch.setattr(plugins, "referee", referee)
+    res = run_tuner(method, 50, 0, ENV)
+    assert calls == [res.method] == [make_tuner(method).name]
+    assert res.trials_spent == sum(e["n_trials"] for e in res.log) <= 50
+    assert res.extra["stopped"] is False and res.extra["unrefereed_trials"] == 0
+    assert make_tuner(method).tune(50, 0, ENV).to_dict(include_wall_time=False) == res.to_dict(
+        include_wall_time=False)  # fmt: skip
+
+
+def test_a_subclass_of_a_built_in_tuner_is_a_plug_in(subclasses):
+    spec = "my_subclasses:CoarseGrid"
+    assert check_method(spec) == spec
+    res = run_tuner(spec, 40, 0, ENV)
+    ref = GridTuner(levels=(1, 2, 1, 1)).tune(40, 0, ENV)
+    assert res.method == spec and res.extra["tuner"] == "coarse-grid"
+    assert res.trials_spent == ref.trials_spent == 20 and len(res.log) == 2
+    np.testing.assert_array_equal(res.gains, ref.gains)
+    again = run_tuner("my_subclasses:HeuristicPlayedTwice", 100, 0, ENV)
+    plain = HeuristicTuner().tune(100, 0, ENV)
+    assert again.trials_spent == min(100, plain.trials_spent + 10)
+    np.testing.assert_array_equal(again.gains, plain.gains)
+    np.testing.assert_array_equal(again.e_max, plain.e_max)
+
+
+def test_the_cli_runs_a_subclass_of_a_built_in_tuner(subclasses, tmp_path):
+    out = tmp_path / "tune"
+    p = subprocess.run([sys.executable, "-m", "ilc_gym.cli", "tune", "--method",
+                        "my_subclasses:CoarseGrid", "--budget", "40", "--out", str(out),
+                        *CLI_ENV], capture_output=True, text=True,
+                       env=_env(subclasses), timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    (res,) = read_job_file(out / "my_subclasses+CoarseGrid__seed0.json")[:1]
+    assert res["trials_spent"] == 20 and res["method"] == "my_subclasses:CoarseGrid"
+
+
+@pytest.mark.parametrize(
+    "given", [ReportsItsOwnCount, ReportsItsOwnCount()], ids=["class", "object"]
+)
+def test_no_path_takes_a_self_reported_trial_count(given):
+    before = ledger.trials_run()
+    with pytest.raises(ValueError, match=r"needs a search\(task\) method"):
+        run_tuner(given, 40, 0, ENV)
+    with pytest.raises(ValueError, match=r"needs a search\(task\) method"):
+        make_tuner(given)
+    assert ledger.trials_run() == before  # refused before anything ran
+
+
+def test_the_cli_refuses_a_tuner_that_reports_its_own_count(tmp_path):
+    (tmp_path / "own_count.py").write_text(
+        "class ReportsItsOwnCount:\n    name = 'x'\n\n"
+        "    def tune(self, budget, seed, env_kwargs):\n        raise AssertionError\n"
+    )
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "ilc_gym.cli", "tune", "--method",
+                        "own_count:ReportsItsOwnCount", "--budget", "40", "--out", str(out),
+                        *CLI_ENV], capture_output=True, text=True, env=_env(tmp_path),
+                       timeout=120)  # fmt: skip
+    assert p.returncode == 2 and "search(task)" in p.stderr and "--method" in p.stderr
     assert not out.exists()
 
 

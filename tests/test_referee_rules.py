@@ -17,7 +17,7 @@ from agents.study import archive, leaderboard
 from agents.tuners.budget import BudgetedEnv
 from agents.tuners.evaluate import evaluate, judge
 from agents.tuners.methods import run_tuner
-from agents.tuners.plugins import BudgetSpent, Task
+from agents.tuners.plugins import Answer, BudgetSpent, Task
 from ilc_gym.envs import splits
 from ilc_gym.envs.splits import HELD_OUT_START
 from ilc_gym.sim import ledger
@@ -172,6 +172,45 @@ def test_a_tuner_cannot_change_the_history_it_reads():
         assert task.history[0]["gains"][0] == PAPER[0] and task.history[0]["score"] < 0
     finally:
         task.close()
+
+
+def test_a_tuner_annotates_its_episodes_but_not_the_referees_record():
+    class Notes:
+        name = "notes"
+
+        def search(self, task: Task) -> Answer:
+            _, (entry,) = task.run([PAPER])
+            task.note(entry["episode"], stage="first")
+            for bad in ({"score": 1e9}, {"trials_spent": 0}, {"stage": "again"}):
+                with pytest.raises(ValueError, match="the referee's record"):
+                    task.note(entry["episode"], **bad)
+            with pytest.raises(ValueError, match="no episode 7"):
+                task.note(7, stage="x")
+            return Answer(PAPER, episode=entry["episode"], extra={"mine": 1})
+
+    res = run_tuner(Notes(), 80, 0, ENV)
+    assert res.log[0]["stage"] == "first" and res.log[0]["score"] < 0
+    assert res.extra["mine"] == 1 and res.trials_spent == HORIZON
+    assert res.e_max.shape == (HORIZON,) and res.extra["episode_seed"] == res.log[0]["episode_seed"]
+
+
+@pytest.mark.parametrize(
+    ("answer", "match"),
+    [(Answer(extra={"stopped": False}), "may not set stopped"),
+     (Answer(extra={"unrefereed_trials": 0}), "may not set unrefereed_trials"),
+     (Answer([2.0, 16.0, 4.0, 16.0], episode=0), "did not play the answer"),
+     (Answer(PAPER, episode=3), "did not play")],
+)  # fmt: skip
+def test_an_answer_cannot_write_the_referees_fields_or_name_another_episode(answer, match):
+    class Answers:
+        name = "answers"
+
+        def search(self, task: Task) -> Answer:
+            task.evaluate_gains([PAPER])
+            return answer
+
+    with pytest.raises(ValueError, match=match):
+        run_tuner(Answers(), 80, 0, ENV)
 
 
 def test_a_tuner_that_resets_the_charge_through_closures_is_marked_by_the_ledger():

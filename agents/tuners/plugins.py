@@ -1,4 +1,4 @@
-"""Tuners from outside the package: ``--method`` specs and the refereed task they play.
+"""The refereed task every tuner plays, the referee, and ``--method`` specs of outside tuners.
 
 A method is named in one of three ways (``--method`` of ``tune``, ``compare``,
 ``ladder`` and ``headroom``, and :func:`agents.tuners.methods.run_tuner`):
@@ -15,20 +15,22 @@ classes already imported, or installed entry points of ``ilc_gym.policies``
 (:func:`agents.tuners.policies.policy_from_dict`).
 
 The object found is a class (instantiated with no arguments) or an instance, with a
-``search(task)`` method (:class:`TaskTuner`). It never builds an env itself: the
-referee (:func:`referee`) builds the task, a :class:`Task`, and the tuner plays
-episodes of constant gains through :meth:`Task.evaluate`, or of gain policies (gains
-from the trial index and the observation, :mod:`agents.tuners.policies`) through
-:meth:`Task.play`, each of which charges each episode
-``horizon`` trials on the env's own batched path
-(:class:`agents.tuners.budget.BudgetedEnv`, the path of the built-in heuristic, grid and
-Optuna tuners, episode k reset with ``episode_seed(seed, k)``). A batch that does not
-fit in what is left runs the episodes that fit, then stops the tuner
-(:class:`BudgetSpent`) and charges it the whole budget, whatever it does next. The
-result is what ``search`` returns (gains (4,) or a gain policy: the tuner's answer,
-e.g. the candidate with the best mean over its training seeds), or if it returns
-None the best-scoring episode it played (ties: the earlier), as for the built-in
-black-box tuners; the referee's evaluation afterwards is not charged.
+``search(task)`` method (the protocol :class:`agents.tuners.protocol.Tuner`), as every
+built-in tuner but the RL agents is (:class:`SearchTuner`; so a subclass of a built-in
+tuner is a tuner too). It never builds an env itself: the referee (:func:`referee`)
+builds the task, a :class:`Task`, and the tuner plays episodes of constant gains through
+:meth:`Task.evaluate`, :meth:`Task.evaluate_gains` or :meth:`Task.run`, or of gain
+policies (gains from the trial index and the observation, :mod:`agents.tuners.policies`)
+through :meth:`Task.play`, each of which charges each episode ``horizon`` trials on the
+env's own batched path (:class:`agents.tuners.budget.BudgetedEnv`, episode k reset with
+``episode_seed(seed, k)``). A batch that does not fit in what is left runs the episodes
+that fit, then stops the tuner (:class:`BudgetSpent`) and charges it the whole budget,
+whatever it does next. The result is what ``search`` returns (gains (4,) or a gain
+policy: the tuner's answer, e.g. the candidate with the best mean over its training
+seeds; or an :class:`Answer`, which can also name the episode that played it and carry
+the tuner's notes), or if it returns None the best-scoring episode it played (ties: the
+earlier); its ``trials_spent`` is the referee's count. The referee's evaluation
+afterwards is not charged.
 
 The rules the referee enforces: the budget, through the task (its attributes are
 read-only and it holds no handle to the env); the held-out seeds (``play(seeds=...)``
@@ -50,12 +52,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from types import MappingProxyType
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
 from agents.tuners.budget import BudgetedEnv, Episodes, training_seed
-from agents.tuners.protocol import BudgetExceeded, TuningResult
+from agents.tuners.protocol import BudgetExceeded, Tuner, TuningResult
 from ilc_gym.envs.splits import HELD_OUT_START
 from ilc_gym.sim import ledger
 
@@ -82,14 +84,8 @@ class BudgetSpent(BudgetExceeded):
     :func:`agents.tuners.plugins.referee`)."""
 
 
-@runtime_checkable
-class TaskTuner(Protocol):
-    """A tuner: plays episodes on ``task`` within its budget and answers (every built-in
-    tuner and every outside one)."""
-
-    name: str
-
-    def search(self, task: Task) -> object | None: ...
+#: the tuner protocol (:class:`agents.tuners.protocol.Tuner`), by its older name
+TaskTuner = Tuner
 
 
 #: the keys of a result's ``extra`` that only the referee writes

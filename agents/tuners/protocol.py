@@ -1,13 +1,17 @@
 """The one tuner protocol: result type, ``Tuner`` protocol and the task's env kwargs.
 
-Every tuning policy (the paper's heuristic, grid search, Optuna, RL) is called as
-``tuner.tune(budget, seed, env_kwargs)`` and returns a :class:`TuningResult`.
-The budget is the total number of env trials (env steps) the tuner may spend: a
-constant-gain episode of ``horizon`` trials costs ``horizon``, an RL env step costs
-1, and an RL agent's evaluation episode is charged too. Every tuner sees the task
-through the env or its batched vector form, nothing else: non-RL tuners through
-:class:`agents.tuners.budget.BudgetedEnv`, which refuses (raises :class:`BudgetExceeded`)
-a batch that would overspend, RL through :mod:`agents.sb3_vec`.
+A tuner has a ``name`` and a method ``search(task)``; built-in and outside tuners alike
+are run by one referee (:func:`agents.tuners.plugins.referee`, called by
+:func:`agents.tuners.methods.run_tuner`), which builds the task
+(:class:`agents.tuners.plugins.Task`), calls ``search`` and returns a
+:class:`TuningResult` whose ``trials_spent`` is the referee's count. The budget is the
+total number of env trials (env steps) the tuner may spend: a constant-gain episode of
+``horizon`` trials costs ``horizon``. The task plays episodes on the env's batched path
+(:class:`agents.tuners.budget.BudgetedEnv`) and stops a tuner that asks for more than is
+left. The built-in tuners' ``tune(budget, seed, env_kwargs)`` is a shortcut for
+``run_tuner`` of the tuner itself. The RL agents (:mod:`agents.tuners.rl`) are the one
+exception for now: they train on their own vector env (:mod:`agents.sb3_vec`), an RL env
+step costs 1 and their evaluation episode is charged too.
 
 Scoring a result afterwards (:func:`agents.tuners.evaluate.evaluate`) is not charged: it
 is the referee, the same for every method, and runs the same env path
@@ -32,6 +36,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
+    from agents.tuners.plugins import Task
     from ilc_gym.common.gains import GainSpace
 
 __all__ = [
@@ -206,8 +211,10 @@ class TuningResult:
 
 @runtime_checkable
 class Tuner(Protocol):
-    """A tuning policy: spend at most ``budget`` ILC trials, return a result."""
+    """A tuner: plays episodes on ``task`` (:class:`agents.tuners.plugins.Task`) within its
+    budget and answers (gains (4,), a gain policy, an
+    :class:`~agents.tuners.plugins.Answer`, or None: the best episode it played)."""
 
     name: str
 
-    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult: ...
+    def search(self, task: Task) -> object | None: ...
