@@ -127,33 +127,15 @@ def test_cli_refuses_a_bad_method_in_one_line_before_any_work(tmp_path, cmd):
 
 
 # -- one protocol: built-in tuners, their subclasses, and no self-reported count --------
-#: a module of tuners that subclass built-in ones, as a user would write them
-SUBCLASSES = """
-from agents.tuners.grid import GridTuner
-from agents.tuners.heuristic import HeuristicTuner
-
-
-class CoarseGrid(GridTuner):
-    name = "coarse-grid"
-
-    def __init__(self):
-        super().__init__(levels=(1, 2, 1, 1))
-
-
-class HeuristicPlayedTwice(HeuristicTuner):
-    name = "heuristic-played-twice"
-
-    def search(self, task):
-        answer = super().search(task)
-        if task.max_episodes:  # play its answer once more, with what is left
-            task.evaluate_gains([answer.value])
-        return answer
-"""
-
-
 @pytest.fixture
 def subclasses(tmp_path, monkeypatch) -> Path:
-    (tmp_path / "my_subclasses.py").write_text(SUBCLASSES)
+    """docs/own_tuner.md's subclasses of built-in tuners, as written, as a module."""
+    import re
+
+    text = (ROOT / "docs" / "own_tuner.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    (code,) = [b for b in blocks if "class CoarseGrid(GridTuner)" in b]
+    (tmp_path / "my_subclasses.py").write_text(code)
     monkeypatch.syspath_prepend(str(tmp_path))
     return tmp_path
 
