@@ -320,3 +320,14 @@ def test_the_leaderboard_writes_nothing_through_a_link_in_its_out(world, tmp_pat
     assert leaderboard.main([str(folder), "--no-archive", "--out", str(out)]) == 2
     _one_line(capsys, "--out", "symbolic link")
     _untouched(outside)
+
+
+def test_an_rl_run_is_marked_not_re_checkable_rather_than_refuted(tmp_path):
+    """Its answer (a trained policy's schedule) is not in the record."""
+    folder = _ladder_copy(tmp_path, 1)
+    src = LADDER_V0 / "jobs" / "ppo__b200__s0.json"
+    shutil.copy(src, folder / "jobs" / src.name)
+    runs, notes = leaderboard.collect([folder])
+    ppo = next(r for r in runs if r["method"] == "ppo")
+    assert ppo["unchecked"] and not ppo["differs"] and not ppo["rechecked"]
+    assert any("1 RL runs' verdicts could not be re-checked" in n for n in notes)

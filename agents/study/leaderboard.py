@@ -34,7 +34,9 @@ leaderboard.json) and named in the notes, so a table cannot be faked by editing 
 The committed archive ships with this checkout (its verdicts are replayed by the
 project's tests) and is not re-refereed unless ``--recheck-archive``; ``--no-recheck``
 trusts the recorded verdicts of the folders given too, and the outputs say so.
-Re-refereeing checks the answer's score, not how it was found: a forged budget, seed or
+An RL run's answer (its trained policy's schedule) is not in its record, so its verdict
+cannot be re-checked: it is kept, marked ``‡`` and counted in the notes. Re-refereeing
+checks the answer's score, not how it was found: a forged budget, seed or
 trial count cannot be detected without rerunning the tuner. Text from the folders
 (method and folder names) is escaped in leaderboard.md (Markdown and the HTML it
 renders to) and in the plot's legend. Nothing is written through a link
@@ -70,10 +72,22 @@ from ilc_gym.common.cli import Parser, UsageError, guarded
 from ilc_gym.common.folder import check_no_links, read_text_nofollow, safe_mkdir, save_figure
 from ilc_gym.common.validate import TARGETS_MAX
 
-__all__ = ["ARCHIVE", "DIFFERS", "collect", "ecdf", "main", "md_escape", "recheck", "table"]
+__all__ = [
+    "ARCHIVE",
+    "DIFFERS",
+    "UNCHECKED",
+    "collect",
+    "ecdf",
+    "main",
+    "md_escape",
+    "recheck",
+    "table",
+]
 
 #: the mark of a table cell holding a run whose recorded verdict the re-check refuted
 DIFFERS = "†"
+#: the mark of a table cell holding a run whose verdict could not be re-checked (RL)
+UNCHECKED = "‡"
 #: relative tolerance of the re-check (the referee gives the same bits, so this is slack)
 RECHECK_RTOL = 1e-9
 
@@ -162,6 +176,7 @@ def recheck(
     the notes say why."""
     from agents.study.ladder import record_answer
     from agents.tuners.evaluate import judge
+    from agents.tuners.methods import RL_METHODS
 
     if recs:
         print(f"leaderboard: re-refereeing the {len(recs)} answers of {folder} on the test "
@@ -169,6 +184,9 @@ def recheck(
     out = []
     for r in recs:
         where = f"{folder}: {r['method']} at budget {r['budget']}, seed {r['seed']}"
+        if r["method"].removesuffix("-inc") in RL_METHODS:  # its answer is not in the record
+            out.append({**r, "differs": False, "unchecked": True})
+            continue
         try:
             fresh = judge(record_answer(r), env_kwargs)
         except (ValueError, TypeError, KeyError) as exc:
@@ -180,6 +198,11 @@ def recheck(
                          f"referee's {fresh['mean']:.6g}; the table uses the referee's, the "
                          f"cell is marked {DIFFERS}")  # fmt: skip
         out.append({**r, "test": fresh, "differs": differs})
+    n_rl = sum(bool(r.get("unchecked")) for r in out)
+    if n_rl:
+        notes.append(f"{folder}: {n_rl} RL runs' verdicts could not be re-checked (their "
+                     "answer, a trained policy's schedule, is not in the record; cells marked "
+                     f"{UNCHECKED})")  # fmt: skip
     return out
 
 
@@ -249,7 +272,9 @@ def collect(
                 "task": task, "method": label, "budget": int(r["budget"]),
                 "seed": int(r["seed"]), "return": ret,
                 "score": scores.normalized_score(task, ret),
-                "rechecked": r["rechecked"], "differs": bool(r.get("differs", False)),
+                "rechecked": r["rechecked"] and not r.get("unchecked", False),
+                "differs": bool(r.get("differs", False)),
+                "unchecked": r["rechecked"] and bool(r.get("unchecked", False)),
             })  # fmt: skip
     return runs, notes
 
@@ -269,6 +294,9 @@ def table(runs: list[dict[str, Any]], *, reps: int = 2000) -> dict[str, Any]:
                 bad = sum(r["differs"] for r in rt if r["method"] == m and r["budget"] == b)
                 if bad:  # runs whose recorded verdict the re-check refuted
                     out[task][m][str(b)]["differs"] = bad
+                gone = sum(r["unchecked"] for r in rt if r["method"] == m and r["budget"] == b)
+                if gone:  # runs whose verdict could not be re-checked (RL)
+                    out[task][m][str(b)]["unchecked"] = gone
     return out
 
 
@@ -315,6 +343,7 @@ def _markdown(tab: dict[str, Any], notes: list[str], checked: str) -> str:
                 c = cells.get(str(b))
                 q = c and c["IQM"]
                 mark = f" {DIFFERS}" if c and c.get("differs") else ""
+                mark += f" {UNCHECKED}" if c and c.get("unchecked") else ""
                 row.append("-" if c is None else
                            f"{q[0]:.2f} [{q[1]:.2f}, {q[2]:.2f}] ({c['n']}){mark}")  # fmt: skip
             lines.append(f"| {md_escape(m)} | " + " | ".join(row) + " |")
@@ -409,9 +438,11 @@ def _main(argv: list[str]) -> int:
         rest = ("" if args.no_archive else " The committed archive's re-checked too."
                 if args.recheck_archive else " The committed archive's taken as committed "
                 "(--recheck-archive to re-check it).")  # fmt: skip
+        n_rl = sum(r["unchecked"] for r in runs)
+        rl = f"; {n_rl} RL runs could not be (marked {UNCHECKED})" if n_rl else ""
         checked = (f"Re-checked: {n_checked} of {len(runs)} runs' answers judged again on the "
                    f"test set by this command; {n_differ} recorded verdicts differed (marked "
-                   f"{DIFFERS}).{rest}")  # fmt: skip
+                   f"{DIFFERS}){rl}.{rest}")  # fmt: skip
     tab = table(runs)
     targets = np.linspace(0.0, 1.0, args.targets)
     top = max(r["budget"] for r in runs)
@@ -428,6 +459,8 @@ def _main(argv: list[str]) -> int:
                       "seconds": round(took, 1), "skipped": bool(args.no_recheck)},
         "differs": [{k: r[k] for k in ("task", "method", "budget", "seed")}
                     for r in runs if r["differs"]],
+        "unchecked": [{k: r[k] for k in ("task", "method", "budget", "seed")}
+                      for r in runs if r["unchecked"]],
         "table": tab, "targets": targets.tolist(), "notes": notes,
         "ecdf": {f"{t} | {m}": {"trials": grid.tolist(), "fraction": y.tolist()}
                  for (t, m), y in curves.items()},
