@@ -113,7 +113,7 @@ class Answer:
 class SearchTuner:
     """Base of the built-in tuners: a ``name`` and ``search(task)``, like any tuner.
 
-    :meth:`tune` is a shortcut for :func:`agents.tuners.methods.run_tuner` of the tuner
+    :meth:`tune` gives the result of :func:`agents.tuners.methods.run_tuner` of the tuner
     itself: the referee builds the task, runs ``search`` and counts the trials. A
     subclass is a tuner of its own (``--method module.path:Name``)."""
 
@@ -123,10 +123,11 @@ class SearchTuner:
         raise NotImplementedError
 
     def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any] | None) -> TuningResult:
-        """``run_tuner(self, budget, seed, env_kwargs)``: refereed, within ``budget``."""
-        from agents.tuners.methods import run_tuner
-
-        return run_tuner(self, budget, seed, dict(env_kwargs or {}))
+        """The referee's run of this tuner within ``budget`` (:func:`referee`), the env
+        kwargs recorded in ``extra``: ``run_tuner(self, budget, seed, env_kwargs)``."""
+        res = referee(self, budget, seed, env_kwargs, self.name)
+        res.extra["env_kwargs"] = dict(env_kwargs or {})
+        return res
 
 
 def _play_seed(seed: object) -> int:

@@ -36,7 +36,6 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
-    from agents.tuners.plugins import Task
     from ilc_gym.common.gains import GainSpace
 
 __all__ = [
@@ -217,4 +216,4 @@ class Tuner(Protocol):
 
     name: str
 
-    def search(self, task: Task) -> object | None: ...
+    def search(self, task: Any) -> object | None: ...  # task: a plugins.Task
