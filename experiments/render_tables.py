@@ -106,11 +106,12 @@ def run_without_jobs(sub: str, argv: list[str], committed: Path) -> int:
         if sub == "headroom":  # its pieces run through JobStore.run, one at a time
             from agents.study import headroom_report
 
-            class NoJobs(module.JobStore):
-                def run(self, key: str, job: Any) -> Any:
-                    if not self.done(key):
+            class NoJobs(module.JobStore):  # asking for a piece that is not finished (to
+                # run it, or to read a model only an unfinished evaluation needs) is a job
+                def done(self, key: str) -> bool:
+                    if not super().done(key):
                         raise WouldRun(f"job {key} is not finished")
-                    return super().run(key, job)
+                    return True
 
             stack.enter_context(_patched(module, "JobStore", NoJobs))
             wall = json.loads((committed / "headroom.json").read_text())["wall_time_this_run"]

@@ -350,6 +350,12 @@ def meta_piece(cfg: HeadroomConfig, out: Path, method: str = "ppo") -> dict[str,
             "train_steps": res.extra["train_steps"], "wall_time": res.wall_time}  # fmt: skip
 
 
+def _eval_key(method: str, i: int) -> str:
+    """The piece holding meta-trained ``method``'s returns on draw ``i`` (PPO's are in the
+    draw's evaluation, it came first)."""
+    return f"eval__d{i}" if method == "ppo" else f"meta_eval__{method}__d{i}"
+
+
 def _model_record(job: dict[str, Any]) -> dict[str, Any]:
     """The model record (:mod:`agents.tuners.model_files`) of a meta piece's job."""
     return {"path": job.get("model_path"), "sha256": job.get("model_sha256")}
@@ -415,7 +421,9 @@ def run_study(
 
     A meta-trained model is loaded only by its job's path inside ``out`` and only if
     its sha256 is the recorded one (``trust_code``: also one recorded without a sha256,
-    by an older version); every record is checked before any evaluation runs.
+    by an older version); every record is checked before any evaluation runs. A model
+    whose evaluations are all finished is not read at all (models are not committed, so
+    a committed report re-renders from its pieces alone).
     """
     from agents.tuners.model_files import check_model_record, load_model_checked
 
@@ -447,8 +455,12 @@ def run_study(
     policies: dict[str, Any] = {}
     trained = {m: piece(_meta_key(m), lambda m=m: meta_piece(cfg, out, m)) for m in metas}
     for m, job in trained.items():  # refused here, before any evaluation, not midway
+        # A model is read only if an evaluation still to run needs it: a folder whose
+        # evaluations are all done (a committed report, whose models are not committed)
+        # re-renders without its models; its records are still checked, reading nothing.
+        needed = any(not store.done(_eval_key(m, i)) for i in range(cfg.n_heldout))
         try:
-            check_model_record(out, _model_record(job), trust_code=trust_code)
+            check_model_record(out, _model_record(job), trust_code=trust_code, file=needed)
         except ValueError as exc:
             raise ValueError(f"jobs/{_meta_key(m)}.json: {exc}") from None
 
@@ -475,7 +487,7 @@ def run_study(
                 def returns(m: str = m, i: int = i) -> dict[str, Any]:
                     return {"returns": _policy_returns(cfg, i, policy(m))}
 
-                r = piece(f"meta_eval__{m}__d{i}", returns)
+                r = piece(_eval_key(m, i), returns)
                 ev = {**ev, "returns": {**ev["returns"], f"{m}-meta": r["returns"]}}
         evals.append(ev)
     return evals

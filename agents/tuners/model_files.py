@@ -114,14 +114,24 @@ def _checked_bytes(
     return path, data
 
 
-def check_model_record(folder: Path, record: dict[str, Any], *, trust_code: bool = False) -> Path:
+def check_model_record(
+    folder: Path, record: dict[str, Any], *, trust_code: bool = False, file: bool = True
+) -> Path:
     """Validate the model ``record`` (``{"path", "sha256"}``) of ``folder``; its file.
 
     The path must be relative, stay inside ``folder`` (no ``..``, no link out) and name a
     regular file whose sha256 is the recorded one (a record without a sha256 passes
     only with ``trust_code``). Raises a one-line ``ValueError`` otherwise; loads nothing.
+
+    ``file=False``: only the record is checked (a relative path that cannot leave the
+    folder, a well-formed sha256 if any); the file is not read and need not exist. For
+    a model that will not be loaded (its evaluations are finished): nothing of it runs.
     """
-    return _checked_bytes(Path(folder), record, trust_code=trust_code, what=str(folder))[0]
+    what = str(folder)
+    if not file:
+        rel, _ = _record(record, what)
+        return Path(folder).joinpath(*rel.parts)
+    return _checked_bytes(Path(folder), record, trust_code=trust_code, what=what)[0]
 
 
 def load_model_checked(
