@@ -115,7 +115,9 @@ def test_ladder_cli_help(capsys):
     with pytest.raises(SystemExit) as exc:
         ladder.main(["--help"])
     assert exc.value.code == 0
-    assert "trials-to-target" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "trials-to-target" in text
+    assert "Why a subcommand" not in text and "is being given" not in text  # no developer note
 
 
 def test_shards_split_the_jobs_and_a_full_rerun_skips_them(tmp_path, monkeypatch):
@@ -192,3 +194,56 @@ def test_no_run_writes_partial_tables_that_name_the_missing_runs(tmp_path):
     assert json.loads((out / "ladder.json").read_text())["summary"]["missing_jobs"] == [
         "grid__b20__s1"
     ]
+
+
+NAN_TUNER = """
+import numpy as np
+
+
+class NanOnOdd:
+    name = "nan-on-odd"
+
+    def search(self, task):
+        task.evaluate(np.zeros((1, 4)))
+        if task.seed % 2:
+            return [float("nan")] * 4  # the referee refuses this answer
+        return task.gain_space.to_gains(np.zeros(4))
+"""
+
+
+def test_a_failed_job_is_one_failed_row_and_the_ladder_exits_non_zero_listing_it(
+    tmp_path, monkeypatch, capsys
+):
+    from ilc_gym.cli import main
+
+    (tmp_path / "nan_tuner.py").write_text(NAN_TUNER)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "l"
+    argv = ["ladder", "--methods", "nan_tuner:NanOnOdd", "grid", "--budgets", "20",
+            "--seeds", "2", "--out", str(out), *V0, "--env-kwargs", json.dumps(ENV)]  # fmt: skip
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "1 of 4 jobs failed" in err and "nan_tuner:NanOnOdd at budget 20, seed 1:" in err
+    doc = json.loads((out / "ladder.json").read_text())
+    (fail,) = doc["failures"]
+    assert (fail["method"], fail["budget"], fail["seed"]) == ("nan_tuner:NanOnOdd", 20, 1)
+    assert fail["reason"]  # the referee's own words
+    # the other three jobs ran and are in the tables
+    assert {(r["method"], r["seed"]) for r in doc["records"]} == {
+        ("nan_tuner:NanOnOdd", 0), ("grid", 0), ("grid", 1)}  # fmt: skip
+    md = (out / "ladder.md").read_text()
+    assert "**Failed: 1 jobs**" in md and "seed 1" in md
+    # the failed job wrote no job file: a rerun tries it again (and fails again)
+    assert len(list((out / "jobs").glob("*.json"))) == 3
+    assert main(argv) == 1
+
+
+def test_run_ladder_without_a_failures_list_raises_after_every_job_ran(tmp_path, monkeypatch):
+    (tmp_path / "nan_tuner.py").write_text(NAN_TUNER)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    cfg = _cfg(methods=("nan_tuner:NanOnOdd", "grid"), budgets=(20,))
+    cfg.seeds = 2
+    with pytest.raises(ladder.LadderFailed, match="seed 1") as exc:
+        ladder.run_ladder(cfg, tmp_path / "out", progress=False)
+    assert len(exc.value.failures) == 1
+    assert len(list((tmp_path / "out" / "jobs").glob("*.json"))) == 3

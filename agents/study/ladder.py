@@ -9,12 +9,6 @@ once, atomically, to ``<out>/jobs/<method>__b<budget>__s<seed>.json``
 finished runs, so a ladder stopped at any point resumes where it was. ``--shard K/N``
 lets N processes (e.g. one per core) share one ``--out``.
 
-Why a subcommand of its own and not ``compare --budgets``: ``compare`` is built
-around one budget (its table, plots and ``results.json`` are per budget) and is being
-given its own resume; the ladder's outputs are per budget *and* across budgets, and
-its runs are resumable jobs. Both use :mod:`agents.study.jobstore`, so ``compare
---budgets`` can later become a call of :func:`run_ladder`.
-
 **Judged on the test set.** Each run's final answer (its gains, or its gain policy) is
 judged by the referee on the task's test set (:func:`agents.tuners.evaluate.judge`:
 every test seed of :mod:`ilc_gym.envs.splits`, the same for every run), and the tables
@@ -84,7 +78,9 @@ __all__ = [
     "DEFAULT_MARGIN",
     "LADDER_RL_UNAVAILABLE",
     "LadderConfig",
+    "LadderFailed",
     "best_known",
+    "failures_text",
     "job_key",
     "main",
     "record_answer",
@@ -213,9 +209,33 @@ def run_job(
 
 
 def run_spec(spec: dict[str, Any]) -> dict[str, Any]:
-    """:func:`run_job` of a plain-dict spec (what a pool worker or a Ray task is sent)."""
-    return run_job(spec["method"], spec["budget"], spec["seed"], spec["env_kwargs"],
-                   Path(spec["run_dir"]), spec["rl_overrides"])  # fmt: skip
+    """:func:`run_job` of a plain-dict spec (what a pool worker or a Ray task is sent).
+
+    A job that raises (a plug-in that answers NaN, a tuner that crashes) gives a failure
+    row instead, ``{"failed": True, "method", "budget", "seed", "reason"}``, so that one
+    bad job does not stop the others; Ctrl-C (``KeyboardInterrupt``) still stops them."""
+    try:
+        return run_job(spec["method"], spec["budget"], spec["seed"], spec["env_kwargs"],
+                       Path(spec["run_dir"]), spec["rl_overrides"])  # fmt: skip
+    except Exception as exc:
+        reason = " ".join(f"{type(exc).__name__}: {exc}".split())
+        return {"failed": True, "method": spec["method"], "budget": int(spec["budget"]),
+                "seed": int(spec["seed"]), "reason": reason[:2000]}  # fmt: skip
+
+
+class LadderFailed(RuntimeError):
+    """Some jobs of a ladder failed (the others ran and are written); ``failures`` lists
+    them: method, budget, seed and reason of each."""
+
+    def __init__(self, failures: list[dict[str, Any]]):
+        self.failures = failures
+        super().__init__(failures_text(failures))
+
+
+def failures_text(failures: list[dict[str, Any]]) -> str:
+    """One line per failed job: ``method at budget B, seed S: reason``."""
+    return "\n".join(f"{f['method']} at budget {f['budget']}, seed {f['seed']}: {f['reason']}"
+                     for f in failures)  # fmt: skip
 
 
 def job_store(cfg: LadderConfig, out: Path) -> JobStore:
@@ -236,8 +256,14 @@ def run_ladder(
     executor: str = "local",
     workers: int | None = None,
     address: str | None = None,
+    failures: list[dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume) the jobs of ``cfg`` under ``out``; return their records.
+
+    A job that fails is one failed row: the other jobs run on, and the failure (method,
+    budget, seed, reason) is appended to ``failures``; without a ``failures`` list,
+    :class:`LadderFailed` is raised once every job has run. A failed job writes no job
+    file, so a rerun of the ladder tries it again.
 
     Finished jobs (their files under ``out/jobs``) are skipped. The others run on
     ``executor`` (:func:`agents.study.executors.run_jobs`: ``"local"``, a ``"process"`` pool of
@@ -265,8 +291,16 @@ def run_ladder(
             for i, key, (m, b, s) in mine if key not in records]  # fmt: skip
     index = {spec["key"]: spec["index"] for spec in todo}
 
+    failed: list[dict[str, Any]] = []
+
     def on_done(rec: dict[str, Any]) -> None:
         key = job_key(rec["method"], rec["budget"], rec["seed"])
+        if rec.get("failed"):
+            failed.append({k: rec[k] for k in ("method", "budget", "seed", "reason")})
+            if progress:
+                print(f"[{index[key] + 1}/{len(jobs)}] {key}: FAILED ({rec['reason']}); "
+                      "the other jobs go on", file=sys.stderr)  # fmt: skip
+            return
         store.save(key, rec)
         records[key] = rec
         if progress:
@@ -275,7 +309,11 @@ def run_ladder(
                   file=sys.stderr)  # fmt: skip
 
     run_jobs(todo, on_done, executor=executor, workers=workers, address=address, job=run_spec)
-    return [records[key] for _, key, _ in mine]
+    if failures is not None:
+        failures.extend(failed)
+    elif failed:
+        raise LadderFailed(failed)
+    return [records[key] for _, key, _ in mine if key in records]
 
 
 def best_known(records: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> tuple[float, str]:
@@ -384,10 +422,17 @@ def score_note(task: str, version: int = scores.SCORES_VERSION) -> str:
             f"{task}.")  # fmt: skip
 
 
-def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfig, out: Path):
-    """``ladder.json``, ``ladder.md`` and ``ladder.png``; returns the markdown."""
+def write_outputs(
+    records: list[dict[str, Any]], summary: dict, cfg: LadderConfig, out: Path,
+    failures: list[dict[str, Any]] | None = None,
+):  # fmt: skip
+    """``ladder.json``, ``ladder.md`` and ``ladder.png``; returns the markdown. The jobs
+    that failed (``failures``: method, budget, seed, reason) are listed in both."""
     det = [{k: v for k, v in r.items() if k != "wall_time"} for r in records]
-    write_json_atomic(out / "ladder.json", {"summary": summary, "records": det})
+    doc = {"summary": summary, "records": det}
+    if failures:  # a ladder without failures keeps the bytes it had
+        doc["failures"] = list(failures)
+    write_json_atomic(out / "ladder.json", doc)
     # wall times are informative and differ run to run: their own file, never compared
     timing = [{"method": r["method"], "budget": r["budget"], "seed": r["seed"],
                "wall_time": r.get("wall_time")} for r in records]  # fmt: skip
@@ -395,6 +440,11 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
                                             "records": timing})  # fmt: skip
     s = summary
     lines = []
+    if failures:
+        lines += [f"**Failed: {len(failures)} jobs** (each one row; the others ran, and a "
+                  "rerun of the command tries these again):", ""]  # fmt: skip
+        lines += [f"- {md_line(f['method'])} at budget {f['budget']}, seed {f['seed']}: "
+                  f"{md_line(f['reason'])}" for f in failures] + [""]  # fmt: skip
     if s.get("missing_jobs"):
         lines += [f"**Partial: {s['n_jobs'] - len(s['missing_jobs'])} of {s['n_jobs']} runs "
                   "finished** (the ladder is resumable: rerun its command to finish it). "
@@ -449,6 +499,13 @@ def write_outputs(records: list[dict[str, Any]], summary: dict, cfg: LadderConfi
     atomic_write_text(out / "ladder.md", text)  # through no link (ilc_gym.common.folder)
     _plot(records, s, cfg, out)
     return text
+
+
+def md_line(text: object) -> str:
+    """``text`` on one line, safe in Markdown (:func:`agents.study.leaderboard.md_escape`)."""
+    from agents.study.leaderboard import md_escape
+
+    return md_escape(text)
 
 
 def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) -> None:
@@ -612,25 +669,32 @@ def _main(argv: list[str] | None = None) -> int:
     if not args.no_run and shard == (0, 1):  # the command that runs (or finishes) every job
         atomic_write_text(args.out / "command.txt", "ilc-gym ladder " + shlex.join(argv) + "\n")
     t0 = time.perf_counter()
+    failures: list[dict[str, Any]] = []
     if args.no_run:
         store = job_store(cfg, args.out)
         keys = [job_key(*j) for j in cfg.jobs()]
         records = [store.load(k) for k in keys if store.done(k)]
     else:
         records = run_ladder(cfg, args.out, shard=shard, executor=args.executor,
-                             workers=args.workers, address=args.address)  # fmt: skip
+                             workers=args.workers, address=args.address,
+                             failures=failures)  # fmt: skip
     if shard[1] > 1:
         print(
             f"shard {args.shard}: {len(records)} jobs done in {time.perf_counter() - t0:.1f} s;"
             " run again without --shard for the tables"
         )
-        return 0
-    summary = summarize(records, cfg)
-    print(write_outputs(records, summary, cfg, args.out))
-    print(
-        f"wrote {args.out}/ (ladder.md, ladder.json, timing.json, ladder.png, jobs/) in "
-        f"{time.perf_counter() - t0:.1f} s; job wall time {total_wall_time(records):.1f} s"
-    )
+    else:
+        summary = summarize(records, cfg)
+        print(write_outputs(records, summary, cfg, args.out, failures))
+        print(
+            f"wrote {args.out}/ (ladder.md, ladder.json, timing.json, ladder.png, jobs/) in "
+            f"{time.perf_counter() - t0:.1f} s; job wall time {total_wall_time(records):.1f} s"
+        )
+    if failures:
+        print(f"ilc-gym ladder: {len(failures)} of {len(cfg.jobs())} jobs failed (the others "
+              "ran; rerun the command to try these again):\n" + failures_text(failures),
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 0
 
 
