@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.study.jobstore import read_job_file
-from ilc_gym.common.folder import read_text_nofollow
+from ilc_gym.common.folder import check_no_links, read_text_nofollow
 
 __all__ = [
     "COMPARES",
@@ -179,13 +179,15 @@ def load_runs(folder: str | Path) -> list[dict[str, Any]]:
     """Every run of the ladder folder ``folder`` (``jobs/*.json``, in file-name order),
     each checked against the run schema (:func:`agents.study.archive.check_run`).
 
-    ValueError, naming the file, for a folder that is not a ladder's, a damaged job file,
+    ValueError, naming the file, for a folder that is not a ladder's or holds a symbolic
+    link (:class:`ilc_gym.common.folder.LinkedFolder`), a damaged job file,
     one of the older layout without a checksum, or a run off the schema (a NaN or an
     infinity included: :class:`NonFinite`). The runs' task is ``folder/command.json``'s
     ``env_kwargs``. The checksums show damage, not forgery (they have no key):
     ``ilc-gym leaderboard`` re-referees the answers it ranks.
     """
     folder = Path(folder)
+    check_no_links(folder, "folder")  # a link would read someone else's file as a run
     cmd = folder / "command.json"
     try:
         config = json.loads(read_text_nofollow(cmd)) if cmd.is_file() else None

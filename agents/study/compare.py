@@ -85,7 +85,7 @@ from agents.tuners.hyperparams import tuned_algo
 from agents.tuners.methods import RL_METHODS, SEQUENTIAL_METHODS, file_key
 from agents.tuners.protocol import TuningResult
 from ilc_gym.common.cli import Parser, UsageError, guarded
-from ilc_gym.common.folder import check_not_owned, lock_folder, save_figure
+from ilc_gym.common.folder import check_no_links, check_not_owned, lock_folder, save_figure
 from ilc_gym.common.validate import EPISODES_MAX
 
 __all__ = ["ALL_METHODS", "FULL", "METHOD_CHOICES", "QUICK", "TUNED_METHODS", "main",
@@ -486,6 +486,7 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.generalize_from is not None:
         if not (args.generalize_from / "results.json").is_file():
             raise UsageError("--generalize-from", f"{args.generalize_from} has no results.json")
+        check_no_links(args.generalize_from, "--generalize-from")  # nothing read from elsewhere
         # only DIR/results.json is replayed: the options of a tuning run do nothing
         unused = {"--quick": args.quick, "--budget": args.budget is not None,
                   "--seeds": args.seeds is not None, "--env": args.env is not None,

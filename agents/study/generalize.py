@@ -345,7 +345,11 @@ def _box_plot(runs: list[dict[str, Any]], path: Path) -> None:
 
 
 def load_results(results_dir: str | Path, methods: list[str] | None = None) -> list[dict]:
-    """The rows of a comparison's ``results.json`` (optionally only ``methods``)."""
+    """The rows of a comparison's ``results.json`` (optionally only ``methods``); a folder
+    holding a symbolic link is refused (a row or a model is never read from elsewhere)."""
+    from ilc_gym.common.folder import check_no_links
+
+    check_no_links(results_dir, "results_dir")
     path = Path(results_dir) / "results.json"
     if not path.exists():
         raise ValueError(f"results_dir: no results.json in {results_dir}")

@@ -132,7 +132,9 @@ def _checked(where: str, record: Any, notes: list[str]) -> dict[str, Any] | None
 
 
 def _records(folder: Path, notes: list[str]) -> list[dict[str, Any]]:
-    """The checked runs of ``folder``: its ``ladder.json`` records, else its job files."""
+    """The checked runs of ``folder``: its ``ladder.json`` records, else its job files (a
+    folder holding a symbolic link is refused: a run is never read from elsewhere)."""
+    check_no_links(folder, "RUNS")
     if (folder / "ladder.json").is_file():
         doc = _read_json(folder / "ladder.json")
         recs = doc.get("records") if isinstance(doc, dict) else None

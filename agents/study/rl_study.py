@@ -37,7 +37,7 @@ from agents.study import stats
 from agents.study.jobstore import JobStore, check_out_dir, prepare_out, write_json_atomic
 from agents.study.sequential import BEST_CONSTANTS, SequentialConfig
 from ilc_gym.common.cli import Parser, UsageError
-from ilc_gym.common.folder import atomic_write_text, command_locks
+from ilc_gym.common.folder import atomic_write_text, command_locks, save_figure
 
 __all__ = ["ABLATION", "ALGOS", "TASKS", "main", "pieces", "run_piece", "summarize"]
 
@@ -324,7 +324,7 @@ def plot(records: dict[str, dict[str, Any]], path: Path) -> None:
     axes[0][0].set_ylabel("validation mean return")
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)  # through no link
     plt.close(fig)
 
 

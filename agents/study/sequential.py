@@ -214,7 +214,9 @@ def eval_piece(cfg: SequentialConfig, task: str, policy: dict[str, Any]) -> dict
 
 def rl_piece(cfg: SequentialConfig, task: str, algo: str, seed: int, out: Path) -> dict[str, Any]:
     """Train ``algo`` in the residual mode around the best constants, then its held-out
-    episodes (deterministic policy, closed loop)."""
+    episodes (deterministic policy, closed loop). The model is saved through no link
+    (:func:`agents.tuners.model_files.save_model`), its path and sha256 recorded."""
+    from agents.tuners.model_files import save_model
     from agents.tuners.rl import RLTuner
 
     base = list(WARM_START[task][0])
@@ -227,12 +229,11 @@ def rl_piece(cfg: SequentialConfig, task: str, algo: str, seed: int, out: Path) 
                                                    if k != "action_mode"})  # fmt: skip
     eps = [rollout_episodes(tuner.model, EnvConfig.from_env_kwargs({**kw, **res_kw}), seeds)
            for kw, seeds in cfg.eval_sets(task)]  # fmt: skip
-    path = out / "models" / f"{task}__{algo}-res__s{seed}.zip"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tuner.model.save(str(path))
+    model = save_model(tuner.model, out, f"models/{task}__{algo}-res__s{seed}.zip")
     first = np.concatenate([ep.gains[:, 0] for ep in eps])
     last = np.concatenate([ep.gains[:, -1] for ep in eps])
-    return {**_record(eps), "trials_spent": res.trials_spent, "model": str(path.relative_to(out)),
+    return {**_record(eps), "trials_spent": res.trials_spent, "model": model["path"],
+            "model_sha256": model["sha256"],
             "mean_log10_factor_first": np.mean(np.log10(first / base), axis=0).tolist(),
             "mean_log10_factor_last": np.mean(np.log10(last / base), axis=0).tolist()}  # fmt: skip
 

@@ -25,7 +25,6 @@ import hmac
 import io
 import os
 import stat
-import tempfile
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
@@ -150,39 +149,23 @@ def load_model_checked(
     return ALGOS[algo].load(io.BytesIO(data), device="cpu")
 
 
-def save_model(model: Any, folder: Path, relpath: str) -> dict[str, str]:
-    """Save the SB3 ``model`` as ``folder/relpath``, atomically; its record.
+def save_model(model: Any, folder: Path, relpath: str, option: str = "--out") -> dict[str, str]:
+    """Save the SB3 ``model`` as ``folder/relpath``, atomically and through no link; its
+    record.
 
-    ``relpath`` must be relative and stay inside ``folder``. The model is written to a
-    temporary file next to the target, then renamed over it (a link there is replaced,
-    not followed). Returns ``{"path": relpath, "sha256": hexdigest}``, the record
-    :func:`load_model_checked` takes.
+    ``relpath`` must be relative and stay inside ``folder``. The model is saved into
+    memory, then written with :func:`ilc_gym.common.folder.atomic_write_bytes` from the
+    locked folder that holds it (else from ``folder``): every folder on the way is opened
+    with ``O_NOFOLLOW`` and the file is created next to the target and renamed over it,
+    so a link planted in the folder while a model trains is refused, not followed (one
+    line naming it, ``option``). Returns ``{"path": relpath, "sha256": hexdigest}`` of
+    the very bytes written, the record :func:`load_model_checked` takes.
     """
-    what = str(folder)
-    rel = _relative(relpath, what)
-    root = Path(folder)
-    _inside(root, rel.parent, what)  # before making folders: no link out on the way
-    root.joinpath(*rel.parts[:-1]).mkdir(parents=True, exist_ok=True)
-    target = _inside(root, rel.parent, what) / rel.name
+    from ilc_gym.common.folder import atomic_write_bytes
+
+    rel = _relative(relpath, str(folder))
     buf = io.BytesIO()
     model.save(buf)
     data = buf.getvalue()
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_bytes(Path(folder).joinpath(*rel.parts), data, option, root=folder)
     return {"path": str(rel), "sha256": sha256_of(data)}
-
-
-def _umask() -> int:
-    """The process's umask (mkstemp makes files 0o600; saved models follow the umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
