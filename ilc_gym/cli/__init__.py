@@ -28,6 +28,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "agents.study.leaderboard",
         "your ladder runs against the committed baselines: normalized score, ECDF",
     ),
+    "archive": (
+        "agents.study.archive_cli",
+        "the archive of baseline runs as one file: build it from result folders, show it",
+    ),
     "headroom": (
         "agents.study.headroom",
         "robot family: per-draw oracles vs robust gains vs tuners",
