@@ -195,11 +195,11 @@ def load_runs(folder: str | Path) -> list[dict[str, Any]]:
     each checked against the run schema (:func:`agents.study.archive.check_run`).
 
     ValueError, naming the file, for a folder that is not a ladder's or holds a symbolic
-    link (:class:`ilc_gym.common.folder.LinkedFolder`), a damaged job file,
-    one of the older layout without a checksum, or a run off the schema (a NaN or an
-    infinity included: :class:`NonFinite`). The runs' task is ``folder/command.json``'s
-    ``env_kwargs``. The checksums show damage, not forgery (they have no key):
-    ``ilc-gym leaderboard`` re-referees the answers it ranks.
+    link (:class:`ilc_gym.common.folder.LinkedFolder`), a damaged job file, one of the
+    older layout without a checksum, or a run off the schema (a NaN or an infinity
+    included: ``agents.study.archive.NonFinite``). The runs' task is
+    ``folder/command.json``'s ``env_kwargs``. The checksums show damage, not forgery
+    (they have no key): ``ilc-gym leaderboard`` re-referees the answers it ranks.
     """
     folder = Path(folder)
     check_no_links(folder, "folder")  # a link would read someone else's file as a run
