@@ -41,3 +41,13 @@ def test_the_paper_is_cited_not_pointed_to_by_a_path_outside_the_repository():
         text = (ROOT / path).read_text()
         assert "shared/paper" not in text, path
         assert "Archives of Control Sciences" in text and "Delchev" in text, path
+
+
+def test_the_archive_is_package_data_and_the_wheel_smoke_ranks_an_outside_tuner_with_it():
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]
+    assert "study/data/archive.json.gz" in tool["setuptools"]["package-data"]["agents"]
+    assert (ROOT / "agents" / "study" / "data" / "archive.json.gz").stat().st_size < 3_000_000
+    smoke = (ROOT / ".ci" / "smoke_wheel.py").read_text()
+    for piece in ("ilc_gym_random_tuner", "--like-archive", "cmaes-switch", "archive version"):
+        assert piece in smoke, piece
+    assert "smoke_wheel.py" in (ROOT / ".ci" / "run").read_text()

@@ -119,3 +119,20 @@ def _ladder(folder, jobs, forge=False):
             rec["test"]["mean"] += 1
         store.save(f"{m}__b{b}__s{s}", rec)
     return folder
+
+
+def test_ladder_like_archive_runs_exactly_the_archives_budgets_and_seeds(tmp_path, capsys):
+    out = tmp_path / "l"
+    argv = ["ladder", "--like-archive", "--budgets", "200", "--env", "TT3000ILC-v0",
+            "--methods", "grid", "--out", str(out)]  # fmt: skip
+    assert cli(argv) == 0
+    runs = json.loads((out / "ladder.json").read_text())["records"]
+    assert sorted((r["budget"], r["seed"]) for r in runs) == [(200, s) for s in range(10)]
+    assert cli(["leaderboard", "--check", str(out)]) == 0  # comparable as it stands
+    capsys.readouterr()
+    assert cli([*argv[:-2], "--seeds", "3", "--out", str(tmp_path / "x")]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert cli(["ladder", "--like-archive", "--budgets", "300", "--env", "TT3000ILC-v0",
+                "--methods", "grid", "--out", str(tmp_path / "y")]) == 2  # fmt: skip
+    assert "not an archived budget" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

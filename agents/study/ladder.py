@@ -124,6 +124,8 @@ class LadderConfig:
     """overrides of the RL hyperparameters (e.g. a small net for CI)"""
     max_budget: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_MAX_BUDGET))
     """method -> largest budget it runs at (budgets above are skipped for it)"""
+    seeds_at: dict[int, int] | None = None
+    """budget -> seeds 0 .. n-1 at it, instead of ``seeds``/``seeds_large`` (``--like-archive``)"""
 
     def budgets_of(self, method: str) -> list[int]:
         """The ladder budgets that ``method`` runs at, ascending."""
@@ -135,6 +137,8 @@ class LadderConfig:
         out = []
         for b in sorted(self.budgets):
             n = self.seeds if b <= self.small_max else self.seeds_large
+            if self.seeds_at is not None and b in self.seeds_at:
+                n = self.seeds_at[b]
             out += [(m, b, s) for m in self.methods if b in self.budgets_of(m) for s in range(n)]
         return out
 
@@ -550,6 +554,33 @@ def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) 
     plt.close(fig)
 
 
+def _archive_points(p: Parser, args: argparse.Namespace, argv: list[str]) -> dict[int, int]:
+    """``--like-archive``: budget -> number of seeds (0 .. n-1) of the archive's ladder runs
+    on the task of ``args``, restricted to ``--budgets`` if given; UsageError if the task
+    has none or an option contradicts it."""
+    from agents.study.archive import comparison_points, read_archive
+
+    given = [a.split("=")[0] for a in argv]
+    for opt in ("--seeds", "--seeds-large", "--small-max"):
+        if opt in given:
+            raise UsageError(opt, "contradicts --like-archive (the archive sets the seeds)")
+    task = scores.task_key(env_kwargs_from_args(p, args))
+    points = comparison_points(read_archive(), task) if task is not None else {}
+    if not points:
+        raise UsageError("--like-archive", "the archive has no ladder runs on this task "
+                         "(it has the nominal tasks: --env TT3000DigitalILC-v0 or "
+                         "TT3000ILC-v0, no other env kwargs)")  # fmt: skip
+    for b, seeds in points.items():
+        if seeds != list(range(len(seeds))):  # the ladder runs seeds 0 .. n-1
+            raise UsageError("--like-archive", f"the archive's seeds at budget {b} are not "
+                             f"0 .. n-1: {seeds}")  # fmt: skip
+    for b in args.budgets or []:
+        if b not in points:
+            raise UsageError("--budgets", f"{b} is not an archived budget of {task} (with "
+                             f"--like-archive: some of {sorted(points)})")  # fmt: skip
+    return {b: len(s) for b, s in points.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ilc-gym ladder``; the output-folder locks it takes end with it."""
     with command_locks():
@@ -567,8 +598,13 @@ def _main(argv: list[str] | None = None) -> int:
         help=f"built-in ({', '.join(METHOD_CHOICES)}), module.path:Name of your own tuner or "
         "an installed one's name (docs/own_tuner.md); default: all built-in but the -tuned",
     )  # fmt: skip
-    p.add_argument("--budgets", type=int, nargs="+", default=list(DEFAULT_BUDGETS),
-                   help=f"ILC trials per run (default {list(DEFAULT_BUDGETS)})")  # fmt: skip
+    p.add_argument("--budgets", type=int, nargs="+", default=None,
+                   help=f"ILC trials per run (default {list(DEFAULT_BUDGETS)}; with "
+                   "--like-archive: some of the archive's)")  # fmt: skip
+    p.add_argument("--like-archive", action="store_true",
+                   help="run at exactly the archive's budgets and seeds for the task (its "
+                   "comparison points: ilc-gym archive show), so that ilc-gym leaderboard "
+                   "compares like with like; --budgets picks some of them")  # fmt: skip
     p.add_argument("--seeds", type=int, default=10, help="seeds at budgets <= --small-max")
     p.add_argument("--seeds-large", type=int, default=5, help="seeds at larger budgets")
     p.add_argument("--small-max", type=int, default=1000)
@@ -624,6 +660,11 @@ def _main(argv: list[str] | None = None) -> int:
     except ValueError:
         p.error(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}")
     # every check before the folder is claimed: a refused command leaves no trace
+    seeds_at = None
+    if args.like_archive:
+        seeds_at = _archive_points(p, args, argv)
+        args.budgets = args.budgets or sorted(seeds_at)
+    args.budgets = args.budgets or list(DEFAULT_BUDGETS)
     check_int_option(args.budgets, "--budgets", 1, BUDGET_MAX, why="trials per run")
     check_int_option(args.seeds, "--seeds", 1, EPISODES_MAX)
     check_int_option(args.seeds_large, "--seeds-large", 1, EPISODES_MAX)
@@ -652,12 +693,12 @@ def _main(argv: list[str] | None = None) -> int:
         margin=args.margin, env_kwargs=env_kwargs_from_args(p, args),
         rl_overrides=None if args.rl_net_arch is None
         else {"policy_kwargs": {"net_arch": args.rl_net_arch}}, max_budget=caps,
+        seeds_at=seeds_at,
     )  # fmt: skip
     for m in cfg.methods:  # every budget a method runs at must hold one learning run
         check_budget([m], min(cfg.budgets_of(m)), cfg.env_kwargs, "--budgets")
     check_extras(cfg.methods, "--methods")
-    total = sum(b * (cfg.seeds if b <= cfg.small_max else cfg.seeds_large)
-                for m in cfg.methods for b in cfg.budgets_of(m))  # fmt: skip
+    total = sum(b for m, b, _ in cfg.jobs())
     check_total(total, "--budgets/--seeds/--seeds-large", "the ladder's runs",
                 STUDY_TRIALS_MAX)  # fmt: skip
     check_out_dir(args.out)  # the last check: it makes the folder (empty)
