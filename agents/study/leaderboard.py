@@ -1,12 +1,20 @@
-"""``ilc-gym leaderboard``: your ladder runs against the committed baselines, normalized.
+"""``ilc-gym leaderboard``: your ladder runs against the archive's baselines, normalized.
 
 Reads ladder folders (``ilc-gym ladder --out DIR``: ``ladder.json``, else the finished
 ``jobs/*.json`` of a partial one; one run's fields are described in docs/archive.md)
-and, unless ``--no-archive``, the committed baseline ladders
-(experiments/results/ladder_digital and ladder_v0 of a source checkout), without
-rerunning anything. Every run is put on the normalized score of its task (version of
-agents/study/scores.json: 0 the centre of the action box, 1 the best known policy); a
+and, unless ``--no-archive``, the archive that ships with the package (the budget
+ladders and the sequential baselines; ``--archive FILE`` for another, ``ilc-gym archive
+build`` makes one), without rerunning any tuner, and names the archive's version. Every
+run is put on the normalized score of its task (version of agents/study/scores.json:
+0 the centre of the action box, 1 the best known policy; each table states both, a
+score below 0 is worse than not tuning, above 1 better than the best known policy); a
 folder whose task has no references (other env kwargs) is skipped, and said so.
+
+**Like with like.** The archive's budgets and seeds are the comparison points
+(``ilc-gym ladder --like-archive`` runs exactly these): a run at another budget is shown
+at the next archived budget below it, and the notes say so. ``--check DIR`` validates a
+ladder folder for submission to the archive (schema, budgets and seeds, refereed, every
+verdict judged again) and exits 1 listing the problems.
 
 Writes to --out:
 
@@ -31,8 +39,8 @@ its gain policy) is judged again on the task's test set
 task, answers shared by several runs are judged once) and the table uses that verdict:
 a run whose recorded verdict differs is marked (``†`` in its cell, ``"differs"`` in
 leaderboard.json) and named in the notes, so a table cannot be faked by editing numbers.
-The committed archive ships with this checkout (its verdicts are replayed by the
-project's tests) and is not re-refereed unless ``--recheck-archive``; ``--no-recheck``
+The archive ships with the package (its checksum is verified, its verdicts are replayed by
+the project's tests) and is not re-refereed unless ``--recheck-archive``; ``--no-recheck``
 trusts the recorded verdicts of the folders given too, and the outputs say so.
 An RL run's answer (its trained policy's schedule) is not in its record, so its verdict
 cannot be re-checked: it is kept, marked ``‡`` and counted in the notes. Re-refereeing
@@ -100,7 +108,8 @@ UNCHECKED = "‡"
 #: relative tolerance of the re-check (the referee gives the same bits, so this is slack)
 RECHECK_RTOL = 1e-9
 
-#: the committed baseline ladders (in a source checkout; absent from an installed wheel)
+#: the ladder folders of a source checkout the shipped archive holds (the leaderboard reads
+#: the archive file, :func:`agents.study.archive.read_archive`, not these)
 ARCHIVE = tuple(
     Path(__file__).resolve().parents[2] / "experiments" / "results" / name
     for name in ("ladder_digital", "ladder_v0")
