@@ -21,7 +21,8 @@ def test_leaderboard_puts_a_new_method_among_the_committed_baselines(tmp_path, m
     assert leaderboard.main([str(runs), "--out", str(out)]) == 0
     doc = json.loads((out / "leaderboard.json").read_text())
     digital = doc["table"]["TT3000DigitalILC-v0"]
-    mine = digital["ilc_gym_random_tuner:RandomSearch"]
+    label = leaderboard.method_label("ilc_gym_random_tuner:RandomSearch")  # its installed name
+    mine = digital[label]
     assert set(mine) == {"40", "80"} and mine["80"]["n"] == 2
     records = json.loads((runs / "ladder.json").read_text())["records"]
     r80 = sorted(scores.normalized_score("TT3000DigitalILC-v0", r["test"]["mean"])
@@ -37,7 +38,7 @@ def test_leaderboard_puts_a_new_method_among_the_committed_baselines(tmp_path, m
     assert (out / "leaderboard_ecdf.png").stat().st_size > 0
     md = (out / "leaderboard.md").read_text()
     assert "| method | 40 | 80 | 200 | 1000 | 5000 | 20000 |" in md
-    assert "| ilc_gym_random_tuner:RandomSearch | " in md
+    assert f"| {label} | " in md
 
 
 CENTRE_TUNER = """

@@ -506,10 +506,14 @@ def write_outputs(
 
 
 def md_line(text: object) -> str:
-    """``text`` on one line, safe in Markdown (:func:`agents.study.leaderboard.md_escape`)."""
-    from agents.study.leaderboard import md_escape
+    """``text`` on one line, safe in Markdown and the HTML it renders to (as
+    :func:`agents.study.leaderboard.md_escape`, which imports this module)."""
+    import html
 
-    return md_escape(text)
+    t = html.escape(" ".join(str(text).splitlines()).replace("\\", "\\\\"), quote=True)
+    for ch in "|`*[]":
+        t = t.replace(ch, "\\" + ch)
+    return t
 
 
 def _plot(records: list[dict[str, Any]], s: dict, cfg: LadderConfig, out: Path) -> None:
