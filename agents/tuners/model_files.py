@@ -141,8 +141,9 @@ def load_model_checked(
 
     Raises a one-line ``ValueError`` if a check fails (nothing is unpickled then).
     """
-    from agents.tuners.rl import ALGOS
+    from stable_baselines3 import PPO, SAC, TD3  # not agents.tuners.rl: it saves through here
 
+    ALGOS = {"ppo": PPO, "sac": SAC, "td3": TD3}
     if algo not in ALGOS:
         raise ValueError(f"{folder}: algo must be one of {sorted(ALGOS)}, got {algo!r}")
     _, data = _checked_bytes(Path(folder), record, trust_code=trust_code, what=str(folder))
