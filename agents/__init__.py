@@ -22,10 +22,12 @@ import importlib
 from typing import Any
 
 __all__ = [
+    "Answer",
     "BudgetExceeded",
     "BudgetSpent",
     "ConstantGains",
     "EnvConfig",
+    "Episodes",
     "GainPolicy",
     "GridConfig",
     "GridTuner",
@@ -70,6 +72,8 @@ _HOMES = {
     "judge": "agents.tuners.evaluate",
     "make_tuner": "agents.tuners.methods",
     "run_tuner": "agents.tuners.methods",
+    "Answer": "agents.tuners.plugins",
+    "Episodes": "agents.tuners.budget",
     "BudgetSpent": "agents.tuners.plugins",
     "Task": "agents.tuners.plugins",
     "TaskTuner": "agents.tuners.plugins",

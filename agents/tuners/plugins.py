@@ -102,7 +102,8 @@ class Answer:
     played the answer, whose e_l^max history the result then shows (without it, the
     result shows the best-scoring episode that played the answer if that is the best
     episode of the run). ``extra``: the tuner's notes, kept in ``result.extra``; the
-    keys of :data:`REFEREE_EXTRA` are the referee's and refused.
+    keys of ``REFEREE_EXTRA`` (episode_seed, env_kwargs, stopped, tuner,
+    unrefereed_trials) are the referee's and refused.
     """
 
     value: object | None = None
