@@ -17,8 +17,8 @@ V0 = ("--env", "TT3000ILC-v0")
 
 def test_compare_quick_writes_table_csv_json_and_plots(tmp_path):
     out = tmp_path / "cmp"
-    argv = [
-        "--quick", "--budget", "40", "--seeds", "0", "1", "--out", str(out),
+    argv = [  # (--quick would set --budget and --seeds, both given: refused as a no-op)
+        "--budget", "40", "--seeds", "0", "1", "--out", str(out),
         "--rl-net-arch", "16", *V0, "--env-kwargs", '{"n_samples": 201, "budget": 10}',
     ]  # fmt: skip
     assert main(argv) == 0
