@@ -91,6 +91,9 @@ def test_the_idealized_task_is_named_where_a_result_was_made_on_it():
         if config.get("command") == "sequential":  # several tasks: it names them
             assert "--tasks" in command_txt.read_text(), command_txt
             continue
+        if config.get("command") == "rl-study":  # several tasks, each named in its report
+            assert set(config["tasks"]) <= {"digital", "v0", "family"}, command_txt
+            continue
         env = config.get("env_id") or config.get("env_kwargs", {}).get("env_id", "TT3000ILC-v0")
         if env == "TT3000ILC-v0":
             assert "--env TT3000ILC-v0" in command_txt.read_text(), command_txt

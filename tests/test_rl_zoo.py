@@ -145,3 +145,27 @@ def test_gsde_is_an_option(algo):
     res = t.tune(200, 0, TASK)
     assert t.model.use_sde and res.extra["train_steps"] == 64
     assert np.isfinite(res.e_max).all() and np.isfinite(res.gains).all()
+
+
+@pytest.mark.parametrize(
+    ("argv", "option"),
+    [(["--seeds", "0"], "--seeds"), (["--ablation-seeds", "21"], "--ablation-seeds"),
+     (["--only", "nope__ppo-zoo__s0"], "--only"),
+     (["--only", "digital__ppo-zoo__s0", "--report"], "--only")],
+)  # fmt: skip
+def test_rl_study_refuses_bad_options_before_the_folder(tmp_path, capsys, argv, option):
+    from ilc_gym.cli import main
+
+    out = tmp_path / "study"
+    assert main(["rl-study", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and option in err[0]
+    assert not out.exists()  # nothing claimed: the corrected command runs here
+
+
+def test_rl_study_report_of_no_runs(tmp_path, capsys):
+    from agents.study.rl_study import main
+
+    assert main(["--out", str(tmp_path / "s"), "--report"]) == 0
+    assert "reporting the 0 of 57 runs done" in capsys.readouterr().err
+    assert (tmp_path / "s" / "rl_study.md").read_text().startswith("# RL set up by field")

@@ -348,10 +348,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv_)
     for opt in ("seeds", "workers", "ppo_timesteps", "offpolicy_timesteps", "ablation_timesteps"):
         if not 1 <= getattr(args, opt) <= 10**7:
-            raise UsageError(f"--{opt.replace('_', '-')} must lie in [1, 10**7]")
+            raise UsageError(f"--{opt.replace('_', '-')}", "must lie in [1, 10**7]")
     if not 0 <= args.ablation_seeds <= 20:
-        raise UsageError("--ablation-seeds must lie in [0, 20]")
-    out = check_out_dir(args.out)
+        raise UsageError("--ablation-seeds", "must lie in [0, 20]")
     todo = pieces(tuple(args.tasks), tuple(args.algos), args.seeds,
                   {"ppo": args.ppo_timesteps, "sac": args.offpolicy_timesteps,
                    "td3": args.offpolicy_timesteps},
@@ -361,23 +360,29 @@ def main(argv: list[str] | None = None) -> int:
               "offpolicy_timesteps": args.offpolicy_timesteps,
               "ablation_timesteps": args.ablation_timesteps,
               "ablation_seeds": args.ablation_seeds}  # fmt: skip
+    # every check before the folder is claimed: a refused command leaves no trace
+    if args.only is not None and args.report:
+        raise UsageError("--only", "runs pieces and --report runs none: give one of them")
+    if args.only is not None:  # in the order given
+        by_key = {p["key"]: p for p in todo}
+        unknown = [k for k in args.only if k not in by_key]
+        if unknown:
+            raise UsageError("--only", f"no such run in this study: {', '.join(unknown)}")
+        todo = [by_key[k] for k in dict.fromkeys(args.only)]
+    out = check_out_dir(args.out)  # the last check: it makes the (empty) folder
     with command_locks():
         prepare_out(out, config, overwrite=False)
         if not args.report:  # the study's command: --only picks runs of it, in an order
             cut = argv_[: argv_.index("--only")] if "--only" in argv_ else argv_
             atomic_write_text(out / "command.txt", "ilc-gym rl-study " + shlex.join(cut) + "\n")
         store = JobStore(out / "jobs", describe=lambda key: {"key": key, "judged_on": "test set"})
-        if args.only is not None and args.report:
-            raise UsageError("--only runs pieces and --report runs none: give one of them")
-        if args.only is not None:  # in the order given
-            by_key = {p["key"]: p for p in todo}
-            unknown = [k for k in args.only if k not in by_key]
-            if unknown:
-                raise UsageError(f"--only: no such run in this study: {', '.join(unknown)}")
-            todo = [by_key[k] for k in dict.fromkeys(args.only)]
         left = [] if args.report else [p for p in todo if not store.done(p["key"])]
-        print(f"rl-study: {len(todo) - len(left)} of {len(todo)} runs done before; "
-              f"{len(left)} to run on {args.workers} workers", file=sys.stderr)  # fmt: skip
+        n_done = sum(store.done(p["key"]) for p in todo)
+        if args.report:
+            print(f"rl-study: reporting the {n_done} of {len(todo)} runs done", file=sys.stderr)
+        else:
+            print(f"rl-study: {len(todo) - len(left)} of {len(todo)} runs done before; "
+                  f"{len(left)} to run on {args.workers} workers", file=sys.stderr)  # fmt: skip
         t0 = time.perf_counter()
         with ProcessPoolExecutor(max_workers=max(1, min(args.workers, len(left)))) as pool:
             futs = {pool.submit(run_piece, {**p, "out": str(out)}): p for p in left}
