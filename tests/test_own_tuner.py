@@ -68,6 +68,36 @@ def test_an_overspending_tuner_is_stopped_and_charged_exactly_the_budget():
     assert res.extra["stopped"] is True and res.method == "overspender"
 
 
+class _Overasks:
+    """Asks for 3 episodes with 2 left, by ``evaluate_gains`` or by ``play``."""
+
+    def __init__(self, how: str) -> None:
+        self.name, self.how = how, how
+
+    def search(self, task: Task) -> None:
+        task.evaluate_gains([[1.0, 8.0, 2.0, 8.0]])
+        batch = [[1.0, 8.0, 2.0, 8.0], [2.0, 8.0, 2.0, 8.0], [4.0, 8.0, 2.0, 8.0]]
+        if self.how == "evaluate":
+            task.evaluate_gains(batch)
+        elif self.how == "play":
+            task.play(batch)
+        else:  # play on seeds: 2 gains x 2 seeds asked for, the first gains' 2 fit
+            task.play(batch[:2], task.training_seeds(2))
+
+
+def test_play_and_evaluate_treat_a_batch_that_does_not_fit_alike():
+    """Both run the episodes that fit, in order, then stop the tuner and charge it the
+    whole budget; the result is the best of what ran."""
+    runs = {how: run_tuner(_Overasks(how), 30, 0, ENV) for how in ("evaluate", "play", "seeds")}
+    for how, res in runs.items():
+        assert res.trials_spent == 30 and res.extra["stopped"] is True, how
+        assert len(res.log) == 3, how  # 1 episode, then 2 of the 3 asked for
+    returns = [[e["score"] for e in runs[h].log] for h in ("evaluate", "play")]
+    assert returns[0] == returns[1]  # the same fresh episodes, gains or policies alike
+    seeded = runs["seeds"].log[1:]
+    assert [e["policy"]["gains"] for e in seeded] == [[1.0, 8.0, 2.0, 8.0]] * 2
+
+
 def test_a_tuner_within_its_budget_is_charged_what_it_played(example_on_path):
     from ilc_gym_random_tuner import RandomSearch
 
@@ -291,8 +321,7 @@ def test_the_docs_python_example_runs(example_on_path):
 
     text = (ROOT / "docs" / "own_tuner.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    (code,) = [b for b in blocks if "run_tuner(" in b]  # the run_tuner example
-    code = code.replace("budget=400", "budget=80")  # the same call, on a smaller budget
+    (code,) = [b for b in blocks if "RandomSearch(batch=8)" in b]  # the run_tuner example
     ns: dict = {}
-    exec(compile(code, "docs/own_tuner.md", "exec"), ns)
-    assert ns["result"].trials_spent == 80 and ns["result"].extra["stopped"] is False
+    exec(compile(code, "docs/own_tuner.md", "exec"), ns)  # at its budget: about 3 s
+    assert ns["result"].trials_spent == 400 and ns["result"].extra["stopped"] is False

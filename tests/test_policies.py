@@ -130,7 +130,13 @@ class _Greedy:
 def test_play_overspending_is_stopped_and_charged():
     res = referee(_Greedy(), 160, 0, V0, "greedy")
     assert res.trials_spent == 160 and res.extra["stopped"]
-    assert len(res.log) == 1  # the refused batch ran nothing
+    # the batch of 4 that did not fit ran its first 3 (BEST on both seeds, SOFT on one)
+    assert len(res.log) == 4
+    assert [e["episode_seed"] for e in res.log[1:]] == [
+        training_seed(0, 0),
+        training_seed(0, 1),
+        training_seed(0, 0),
+    ]
 
 
 def test_a_policy_answer_goes_through_ladder_records(tmp_path):
@@ -240,14 +246,16 @@ def _python_block(page: str, marker: str) -> str:
 
 
 def test_the_docs_sequential_tuner_example_runs_in_the_protocol():
-    """docs/own_tuner.md's ThresholdFit, as written: its 16 training episodes are charged,
-    and its answer is one of its four rules."""
+    """docs/own_tuner.md's SwitchFit, as written: it spends its 400 trials exactly, and its
+    answer is its constant gains or one of its four rules around them."""
     ns: dict = {}
-    exec(_python_block("own_tuner.md", "class ThresholdFit"), ns)
-    res = run_tuner(ns["ThresholdFit"](), 640, 0, DIGITAL)
-    assert res.trials_spent == 640 and res.policy["kind"] == "switch_rule"
-    counts = res.policy["threshold"] / referee_floor()
-    assert min(abs(counts - k) for k in (1, 2, 4, 8)) < 1e-9
+    exec(_python_block("own_tuner.md", "class SwitchFit"), ns)
+    res = run_tuner(ns["SwitchFit"](), 400, 0, DIGITAL)
+    assert res.trials_spent == 400 and not res.extra["stopped"]
+    if res.policy is not None:
+        assert res.policy["kind"] == "switch_rule"
+        counts = res.policy["threshold"] / referee_floor()
+        assert min(abs(counts - k) for k in (1, 2, 4, 8)) < 1e-9
 
 
 def referee_floor() -> float:
@@ -256,7 +264,7 @@ def referee_floor() -> float:
 
 
 def test_the_docs_gain_policy_example_runs(capsys):
-    exec(_python_block("tuners.md", "SwitchRule(high=best"), {})
+    exec(_python_block("tuners.md", "SwitchRule(high=high"), {})
     out = capsys.readouterr().out.splitlines()
     assert np.isfinite(float(out[0])) and "phase_schedule" in out[1]
 

@@ -23,14 +23,15 @@ builds the task, a :class:`Task`, and the tuner plays episodes of constant gains
 policies (gains from the trial index and the observation, :mod:`agents.tuners.policies`)
 through :meth:`Task.play`, each of which charges each episode ``horizon`` trials on the
 env's own batched path (:class:`agents.tuners.budget.BudgetedEnv`, episode k reset with
-``episode_seed(seed, k)``). A batch that does not fit in what is left runs the episodes
-that fit, then stops the tuner (:class:`BudgetSpent`) and charges it the whole budget,
-whatever it does next. The result is what ``search`` returns (gains (4,) or a gain
-policy: the tuner's answer, e.g. the candidate with the best mean over its training
-seeds; or an :class:`Answer`, which can also name the episode that played it and carry
-the tuner's notes), or if it returns None the best-scoring episode it played (ties: the
-earlier); its ``trials_spent`` is the referee's count. The referee's evaluation
-afterwards is not charged.
+``episode_seed(seed, k)``). A batch that does not fit in what is left, of gains or of
+policies alike, runs the episodes that fit (in the batch's order), then stops the tuner
+(:class:`BudgetSpent`) and charges it the whole budget, whatever it does next; the
+episodes that ran count towards the result like any other. The result is what ``search``
+returns (gains (4,) or a gain policy: the tuner's answer, e.g. the candidate with the
+best mean over its training seeds; or an :class:`Answer`, which can also name the
+episode that played it and carry the tuner's notes), or if it returns None the
+best-scoring episode it played (ties: the earlier); its ``trials_spent`` is the
+referee's count. The referee's evaluation afterwards is not charged.
 
 The rules the referee enforces: the budget, through the task (its attributes are
 read-only and it holds no handle to the env); the held-out seeds (``play(seeds=...)``
@@ -208,8 +209,15 @@ def _task_ops(benv: BudgetedEnv) -> MappingProxyType:
         refuse_if_stopped()
         pols = list(policies)
         n_each = 1 if chosen is None else len(chosen)
-        if len(pols) * n_each > max_episodes():  # none of it runs
-            stop(len(pols) * n_each, max_episodes())
+        asked, fit = len(pols) * n_each, max_episodes()
+        if fit < asked:  # the tuner overspends: what fits runs (in order), then it is stopped
+            if fit and chosen is None:
+                benv.evaluate_policies(pols[:fit])
+            elif fit:  # policy i's episodes are i * n_each ... (i + 1) * n_each - 1
+                head = [list(chosen) for _ in range(fit // n_each)]
+                rest = [list(chosen[: fit % n_each])] if fit % n_each else []
+                benv.evaluate_policies(pols[: len(head) + len(rest)], head + rest)
+            stop(asked, fit)
         per = None if chosen is None else [list(chosen) for _ in pols]
         ep, _ = benv.evaluate_policies(pols, per)
         return ep.returns if chosen is None else ep.returns.reshape(len(pols), n_each)
@@ -370,8 +378,11 @@ class Task:
 
         Without ``seeds``: one fresh episode per policy, returns (P,). With ``seeds``
         (e.g. :meth:`training_seeds`): every policy plays one episode per seed, returns
-        (P, len(seeds)). Costs the number of episodes times ``horizon``; a batch that
-        does not fit stops the tuner as :meth:`evaluate_gains` does (none of it runs).
+        (P, len(seeds)). Costs the number of episodes times ``horizon``. A batch that
+        does not fit is treated as :meth:`evaluate_gains` treats one: the episodes that
+        fit run, in order (policy 0 on each of its seeds, then policy 1, ...), and are
+        in ``history``; then the tuner is stopped (:class:`BudgetSpent`) and charged the
+        whole budget.
         A seed that is not an integer in [0, 2**32) (the validation and test seeds of
         :mod:`ilc_gym.envs.splits` start at ``2**32``) is refused with a ``ValueError``
         before anything runs or is charged.

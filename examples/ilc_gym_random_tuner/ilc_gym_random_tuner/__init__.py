@@ -8,6 +8,8 @@ referee keeps the best episode it played and stops it when the budget is spent.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 __all__ = ["NGOptTuner", "RandomSearch"]
@@ -29,17 +31,25 @@ class RandomSearch:
 
 
 class NGOptTuner:
-    """Nevergrad's NGOpt (its algorithm selector) on the action box, one episode per ask."""
+    """Nevergrad's NGOpt (its algorithm selector) on the action box, one episode per ask.
+
+    NGOpt may pick SciPy's COBYLA, which warns at every start that the tolerance
+    Nevergrad gives it is invalid (and replaces it): that warning is silenced here.
+    """
 
     name = "ngopt"
 
     def search(self, task) -> None:
         import nevergrad as ng
 
-        param = ng.p.Array(shape=(4,), lower=-1.0, upper=1.0)
-        param.random_state = np.random.RandomState(task.seed)
-        opt = ng.optimizers.NGOpt(parametrization=param, budget=task.max_episodes)
-        while task.max_episodes > 0:
-            cand = opt.ask()
-            ret = task.evaluate(cand.value)[0]
-            opt.tell(cand, -float(ret))  # Nevergrad minimizes; the env's return is maximized
+        with warnings.catch_warnings():
+            warnings.filterwarnings(
+                "ignore", message="COBYLA: Invalid RHOEND", category=UserWarning
+            )
+            param = ng.p.Array(shape=(4,), lower=-1.0, upper=1.0)
+            param.random_state = np.random.RandomState(task.seed)
+            opt = ng.optimizers.NGOpt(parametrization=param, budget=task.max_episodes)
+            while task.max_episodes > 0:
+                cand = opt.ask()
+                ret = task.evaluate(cand.value)[0]
+                opt.tell(cand, -float(ret))  # Nevergrad minimizes; the return is maximized
