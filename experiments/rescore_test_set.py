@@ -43,6 +43,17 @@ def _base(method: str) -> str:
     return method.removesuffix("-inc")
 
 
+def _read(path: Path) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """(record, job header) of a job file; a bare record of the older layout (no
+    checksum, which the readers of the package refuse) is read as it is, with no header:
+    this script migrates such files by judging them and writing them checked."""
+    text = path.read_text()
+    d = json.loads(text)
+    if isinstance(d, dict) and "format" not in d:
+        return d, None
+    return read_job_file(path)
+
+
 def rescore_folder(folder: Path, cache: dict[str, Any]) -> tuple[int, int]:
     """Add the test verdict to every job of ``folder``; (jobs judged, jobs already done)."""
     command = json.loads((folder / "command.json").read_text())
@@ -53,7 +64,7 @@ def rescore_folder(folder: Path, cache: dict[str, Any]) -> tuple[int, int]:
     bound = task_constants(EnvConfig.from_env_kwargs(env_kwargs))[2]  # divergence bound
     paths = sorted((folder / "jobs").glob("*.json"))
     for i, path in enumerate(paths):
-        rec, job = read_job_file(path)
+        rec, job = _read(path)
         redo = det and "unavailable" in rec.get("test", {})
         if "test" in rec and not redo:
             skipped += 1
