@@ -302,6 +302,7 @@ def plot(records: dict[str, dict[str, Any]], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     runs = [r for k, r in sorted(records.items()) if not k.startswith("ablation__")
             and r.get("validation_curve")]  # fmt: skip
@@ -318,7 +319,8 @@ def plot(records: dict[str, dict[str, Any]], path: Path) -> None:
             seen.add(r["algo"])
             ax.plot([p["train_steps"] for p in c], [p["validation_mean"] for p in c],
                     color=colors[r["algo"]], alpha=0.7, label=label)  # fmt: skip
-        ax.set_title(task)
+        ax.set_title(TASK_TITLES[task].split(" (")[0])
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
         ax.set_xlabel("training steps (trials)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("validation mean return")
