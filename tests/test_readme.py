@@ -188,7 +188,7 @@ def test_the_figure_is_committed_and_made_from_the_ladders():
 def test_the_residual_rl_rows_lose_what_the_readme_says():
     """ "lose 1.7 to 25 units": every residual RL row of the committed sequential study,
     paired against the best constants on the digital task, to the rounding quoted."""
-    assert "lose 1.8 to\n  25.0 units" in TEXT
+    assert "lose 1.8 to 25.0 units" in " ".join(TEXT.split())
     doc = json.loads((RESULTS / "sequential" / "sequential.json").read_text())
     diffs = [v["diff"] for k, v in doc["summary"]["digital"].items() if "-res " in k]
     assert len(diffs) == 6 and all(d < 0 for d in diffs)
