@@ -33,8 +33,10 @@ def validate_gains(gains: object, *, parameter: str = "gains") -> np.ndarray:
     try:  # bools, complex numbers and strings are no gains (numpy would cast them)
         g = real_array(gains, parameter)
     except (TypeError, ValueError):
-        raise ParameterTypeError(f"{parameter} must be 4 real numbers (Kp, Kv, Lp, Lv; not "
-                                 f"bools, complex numbers or strings), got {gains!r}") from None
+        raise ParameterTypeError(
+            f"{parameter} must be 4 real numbers (Kp, Kv, Lp, Lv; not "
+            f"bools, complex numbers or strings), got {gains!r}"
+        ) from None
     if g.shape != (4,):
         raise ValueError(f"{parameter} must have length 4 (Kp, Kv, Lp, Lv), got shape {g.shape}")
     for name, v in zip(GAIN_NAMES, g, strict=True):
