@@ -32,7 +32,7 @@ def test_the_report_is_what_the_job_files_give():
 
     store = JobStore(FOLDER / "jobs", describe=lambda k: {"key": k, "judged_on": "test set"})
     records = {p.stem: store.load(p.stem) for p in sorted((FOLDER / "jobs").glob("*.json"))}
-    assert len(records) == 23
+    assert len(records) == 27
     assert json.loads(json.dumps(rl_study.summarize(records))) == S
     assert (FOLDER / "rl_study.md").read_text() == rl_study.render(S)
 
