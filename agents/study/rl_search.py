@@ -241,48 +241,36 @@ def search(
         sampler=optuna.samplers.TPESampler(seed=sampler_seed, n_startup_trials=5),
     )  # fmt: skip
 
+    def one_seed(hp: dict[str, Any], s: int) -> tuple[list[float], int]:
+        """(the trained policy's evaluation returns, the ILC trials spent) for seed s."""
+        if setup == "zoo":  # scored on validation seeds, each episode charged
+            from agents.tuners.evaluate import judge
+
+            tuner = RLTuner(algo, "residual", setup="zoo", hyperparams=hp, torch_threads=1)
+            res = tuner.tune(n_timesteps, s, {**env_kwargs, **residual})
+            task = {**env_kwargs, **residual, "action_mode": "residual"}
+            v = judge(tuner.predictor, task, split="validation", n=len(eval_seeds))
+            return v["returns"], res.trials_spent + v["n"] * cfg.horizon
+        # the tuner's own (charged) evaluation episode runs on the first eval seed,
+        # so no trial of the search touches a seed outside train/eval seeds
+        tuner = RLTuner(algo, hyperparams=hp, eval_seed=eval_seeds[0], torch_threads=1)
+        res = tuner.tune(n_timesteps, s, env_kwargs)
+        # the referee: not the training seeds; eval seed 0's episode is already paid for
+        returns = [evaluate(tuner.model, env_kwargs, eval_seed=e)["episode_return"]
+                   for e in eval_seeds]  # fmt: skip
+        return returns, res.trials_spent + cfg.horizon * (len(eval_seeds) - 1)
+
     def objective(trial: optuna.Trial) -> float:
-        if setup == "zoo":
-            return zoo_objective(trial)
-        hp = sample_params(algo, trial)
+        hp = sample_zoo_params(algo, trial) if setup == "zoo" else sample_params(algo, trial)
         trial.set_user_attr("hyperparams", _plain(hp))
-        returns, spent, t_trial = [], 0, time.perf_counter()
+        returns: list[float] = []
+        spent, t_trial = 0, time.perf_counter()
         try:
             for s in train_seeds:
-                # the tuner's own (charged) evaluation episode runs on the first eval seed,
-                # so no trial of the search touches a seed outside train/eval seeds
-                tuner = RLTuner(algo, hyperparams=hp, eval_seed=eval_seeds[0], torch_threads=1)
-                res = tuner.tune(n_timesteps, s, env_kwargs)
-                spent += res.trials_spent  # training + that evaluation episode
-                for i, e in enumerate(eval_seeds):  # the referee: not the training seeds
-                    ev = evaluate(tuner.model, env_kwargs, eval_seed=e)
-                    returns.append(ev["episode_return"])
-                    if i:  # eval seed 0's episode is the one the tuner already paid for
-                        spent += cfg.horizon
+                r, n = one_seed(hp, s)
+                returns.extend(r)
+                spent += n
         except (ValueError, AssertionError) as exc:  # a combination SB3 refuses: as rl-zoo3
-            trial.set_user_attr("ilc_trials", spent)
-            trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
-            raise optuna.TrialPruned() from exc
-        trial.set_user_attr("ilc_trials", spent)
-        trial.set_user_attr("wall_time", time.perf_counter() - t_trial)
-        return float(np.mean(returns))
-
-    def zoo_objective(trial: optuna.Trial) -> float:
-        from agents.tuners.evaluate import judge
-
-        hp = sample_zoo_params(algo, trial)
-        trial.set_user_attr("hyperparams", _plain(hp))
-        returns, spent, t_trial = [], 0, time.perf_counter()
-        task = {**env_kwargs, **residual, "action_mode": "residual"}
-        try:
-            for s in train_seeds:
-                tuner = RLTuner(algo, "residual", setup="zoo", hyperparams=hp, torch_threads=1)
-                res = tuner.tune(n_timesteps, s, {**env_kwargs, **residual})
-                spent += res.trials_spent
-                v = judge(tuner.predictor, task, split="validation", n=len(eval_seeds))
-                returns.extend(v["returns"])
-                spent += v["n"] * cfg.horizon
-        except (ValueError, AssertionError) as exc:
             trial.set_user_attr("ilc_trials", spent)
             trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
             raise optuna.TrialPruned() from exc
