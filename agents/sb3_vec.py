@@ -13,7 +13,7 @@ which gives the same numbers.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -24,12 +24,13 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
+    VecEnvWrapper,
 )
 
 from ilc_gym.envs.ilc_env import DEFAULT_BUDGET
 from ilc_gym.envs.vector_env import TT3000ILCVectorEnv
 
-__all__ = ["SB3BatchedVecEnv", "make_sb3_vec_env"]
+__all__ = ["ChargedVecEnv", "SB3BatchedVecEnv", "make_sb3_vec_env"]
 
 
 def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
@@ -164,3 +165,45 @@ def make_sb3_vec_env(
     if seed is not None:
         vec.seed(seed)
     return vec
+
+
+class ChargedVecEnv(VecEnvWrapper):
+    """A ``VecEnv`` whose every step is charged before it runs: ``charge(num_envs)``
+    (one ILC trial per sub-env) may refuse it by raising, and every finished episode is
+    reported to ``on_episode({"score", "final", "gains"})`` (its return, last e_l^max
+    and last applied gains). The referee hands these out
+    (:meth:`agents.tuners.plugins.Task.vector_env`), so an RL agent trains on the task's
+    budget like any other tuner."""
+
+    def __init__(
+        self,
+        venv: VecEnv,
+        charge: Callable[[int], None],
+        on_episode: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
+        super().__init__(venv)
+        self._charge = charge
+        self._on_episode = on_episode
+        self._returns = np.zeros(venv.num_envs)
+
+    def reset(self) -> VecEnvObs:
+        self._returns[:] = 0.0
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._charge(self.num_envs)  # refuses a step that does not fit, before it runs
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self._returns += np.asarray(rewards, dtype=np.float64)
+        for i in np.flatnonzero(dones):
+            if self._on_episode is not None:
+                info = infos[i]
+                self._on_episode({
+                    "score": float(self._returns[i]),
+                    "final": float(info.get("e_max", np.nan)),
+                    "gains": np.asarray(info.get("gains", np.full(4, np.nan))).tolist(),
+                })  # fmt: skip
+            self._returns[i] = 0.0
+        return obs, rewards, dones, infos

@@ -464,6 +464,38 @@ class BudgetedEnv:
         self.spent += self.horizon
         self._keep({**entry, "trials_spent": self.spent}, e_max)
 
+    def charge_simulated(self, ran: int, charge: int | None = None) -> None:
+        """Charge the trials of a closed-loop predictor's episodes or of an RL agent's
+        training env (:meth:`agents.tuners.plugins.Task.vector_env`): ``ran`` trials
+        simulated, ``charge`` (default ``ran``) charged, refused before anything is
+        charged if they do not fit."""
+        ran = int(ran)
+        charge = ran if charge is None else int(charge)
+        if charge > self.remaining:
+            raise BudgetExceeded(f"{charge} trials exceed the remaining budget {self.remaining} "
+                                 f"(budget {self.budget}, spent {self.spent})")  # fmt: skip
+        self.spent += charge
+        self._trials_run += ran
+        count_refereed(ran)
+
+    def log_training(self, entry: dict[str, Any]) -> None:
+        """Log a finished training episode of an RL agent (``"kind": "training"``; it
+        is no answer, so it is not kept as the best)."""
+        self.log.append({"kind": "training", **entry, "trials_spent": self.spent})
+
+    def log_closed_loop(self, ep: Episodes, b: int, seed: int) -> dict[str, Any]:
+        """Log episode ``b`` of ``ep``, a closed-loop episode of a predictor (an RL
+        agent's deterministic policy) reset with ``seed``, as the next episode: its entry
+        (``"kind": "closed_loop"``), e_l^max history and applied gains (already charged
+        by :meth:`charge_simulated`)."""
+        entry = {
+            "episode": len(self.log), "kind": "closed_loop", "episode_seed": int(seed),
+            "n_trials": self.horizon, "trials_spent": self.spent,
+            "score": float(ep.returns[b]), **summary(ep.e_max[b], ep.ended_at(b), self.floor_tol),
+        }  # fmt: skip
+        self._keep(entry, ep.e_max[b], ep.gains[b])
+        return entry
+
     def charge_lost(self) -> None:
         """Count an episode that was charged but left no result (a killed or failed run)."""
         if self.horizon > self.remaining:
@@ -554,6 +586,17 @@ class BudgetedEnv:
             raise ValueError(f"{method}: the answer names episode {episode!r}, which it did not "
                              f"play (episodes 0..{len(self.log) - 1})")  # fmt: skip
         entry = found[-1]
+        k = entry["episode"]
+        if entry.get("kind") == "closed_loop":  # a predictor's episode: the schedule it applied
+            if answer is not None:
+                raise ValueError(f"{method}: episode {episode} was played closed loop by a "
+                                 "predictor; its answer is that episode (value None)")  # fmt: skip
+            return TuningResult(
+                method=method, seed=self.seed, gains=self.applied_of[k], e_max=self.e_max_of[k],
+                diverged_at=entry["diverged_at"], trials_spent=self.spent, budget=self.budget,
+                wall_time=wall_time, log=self.log,
+                extra={"episode_seed": entry["episode_seed"], **dict(extra or {})},
+            )  # fmt: skip
         if answer is None:
             answer = entry.get("policy", entry.get("gains"))
         spec = None
@@ -569,7 +612,6 @@ class BudgetedEnv:
             played = entry.get("policy") == spec
         if not played:
             raise ValueError(f"{method}: episode {episode} did not play the answer")
-        k = entry["episode"]
         return TuningResult(
             method=method, seed=self.seed,
             gains=self.applied_of[k] if spec is not None else g,

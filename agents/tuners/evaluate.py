@@ -29,7 +29,7 @@ import numpy as np
 
 from agents.tuners.budget import Episodes, make_vec, play, play_policies, replay, summary
 from agents.tuners.policies import GainPolicy, as_policy
-from agents.tuners.protocol import EnvConfig, TuningResult, task_constants
+from agents.tuners.protocol import INTERFACE_KEYS, EnvConfig, TuningResult, task_constants
 from ilc_gym.envs import splits
 
 __all__ = [
@@ -174,8 +174,7 @@ def evaluate(
 def deterministic(env_kwargs: dict[str, Any] | None) -> bool:
     """True if every reset seed of the task ``env_kwargs`` gives the same episode (the
     env's ``core.stochastic`` is False): then its splits hold one seed each."""
-    action_keys = ("action_mode", "base_gains", "residual_decades")  # not the task's
-    kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in action_keys}
+    kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in INTERFACE_KEYS}
     env = EnvConfig.from_env_kwargs(kw, check=False).make()
     try:
         return not env.unwrapped.core.stochastic
@@ -192,6 +191,28 @@ def split_seeds(
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
     make = splits.test_seeds if split == "test" else splits.validation_seeds
     return make(deterministic(env_kwargs), n)
+
+
+def validation_sets(cfg: EnvConfig, n: int | None = None) -> list[tuple[EnvConfig, list[int]]]:
+    """The validation episodes of the task of ``cfg``, as [(EnvConfig, reset seeds)]: the
+    task's validation seeds (:func:`split_seeds`, ``n`` of them; a deterministic task has
+    one); on the robot family (``robot_family="train"``), the held-out draws of its
+    validation set, one validation seed each
+    (:data:`ilc_gym.envs.splits.FAMILY_VALIDATION_DRAWS`). Model selection uses these,
+    never the test set."""
+    kw = {**cfg.env_kwargs, "env_id": cfg.env_id}
+    if kw.get("robot_family") == "train":
+        seeds = splits.validation_seeds(False, 1)
+        return [(EnvConfig.from_env_kwargs({**kw, "robot_family": "heldout", "heldout_index": i}),
+                 seeds) for i in splits.FAMILY_VALIDATION_DRAWS]  # fmt: skip
+    task = {k: v for k, v in kw.items() if k not in INTERFACE_KEYS}
+    # a deterministic task (TT3000ILC-v0) has one validation episode
+    return [
+        (
+            EnvConfig.from_env_kwargs(kw),
+            split_seeds(task, "validation", None if deterministic(task) else n),
+        )
+    ]
 
 
 def verdict(returns: object, split: str, diverged: object = None) -> dict[str, Any]:

@@ -10,9 +10,10 @@ and ``rl`` extras). Any other method is a tuner from outside the package
 (:mod:`agents.tuners.plugins`): ``module.path:Name``, an installed entry point of the
 group ``ilc_gym.tuners``, or (in Python) a tuner class or object.
 
-Every tuner but the RL agents, built-in or not, has ``search(task)`` and is run by the
-same referee (:func:`agents.tuners.plugins.referee`), whose count of trials is the
-result's; the RL agents train on their own vector env (:mod:`agents.tuners.rl`).
+Every tuner, built-in or not, has ``search(task)`` and is run by the same referee
+(:func:`agents.tuners.plugins.referee`), whose count of trials is the result's; the RL
+agents train on the vector env the task hands out and charges
+(:meth:`agents.tuners.plugins.Task.vector_env`).
 """
 
 from __future__ import annotations
@@ -143,8 +144,8 @@ def run_tuner(
     tuner's. Its method is the built-in id's name, the spec, or the object's ``name``.
     An object without ``search`` (e.g. one that reports its own result from
     ``tune(budget, seed, env_kwargs)``) is refused with a ``ValueError``. The RL agents
-    train on their own vector env and count their trials through
-    :func:`agents.tuners.budget.count_refereed` (:mod:`agents.tuners.rl`).
+    are run the same way; ``action_mode``, ``base_gains`` and ``residual_decades`` among
+    ``env_kwargs`` are their way of acting (``take_interface``), the rest is the task.
 
     Every result's ``extra["unrefereed_trials"]`` is the number of trials the process's
     simulators ran (:func:`ilc_gym.sim.ledger.trials_run`) from building the tuner to its
@@ -159,31 +160,17 @@ def run_tuner(
         method, action_mode=action_mode, out_dir=out_dir, storage=storage,
         rl_overrides=rl_overrides, tensorboard=tensorboard,
     )  # fmt: skip
-    if isinstance(method, str) and method in RL_METHODS:
-        res = _run_rl(tuner, budget, seed, env_kwargs, start)
+    built = ledger.trials_run() - start  # simulated while the tuner was built
+    if isinstance(method, str):
+        label = tuner.name if method in METHODS else method
     else:
-        built = ledger.trials_run() - start  # simulated while the tuner was built
-        if isinstance(method, str):
-            label = tuner.name if method in METHODS else method
-        else:
-            label = getattr(tuner, "name", type(tuner).__name__)
-        res = referee(tuner, budget, seed, env_kwargs, label)
-        res.extra["unrefereed_trials"] += built
+        label = getattr(tuner, "name", type(tuner).__name__)
+    task_kwargs = dict(env_kwargs)
+    if callable(getattr(tuner, "take_interface", None)):  # an RL agent: how it acts is its own
+        task_kwargs = tuner.take_interface(task_kwargs)
+    res = referee(tuner, budget, seed, task_kwargs, label)
+    res.extra["unrefereed_trials"] += built
     if res.trials_spent > budget:
         raise RuntimeError(f"{method} spent {res.trials_spent} > budget {budget}")
     res.extra["env_kwargs"] = dict(env_kwargs)
-    return res
-
-
-def _run_rl(tuner: Any, budget: int, seed: int, env_kwargs: dict[str, Any],
-            start: int) -> TuningResult:  # fmt: skip
-    """A built-in RL agent's run (:class:`agents.tuners.rl.RLTuner`), its simulated
-    trials checked against the process's ledger."""
-    from agents.tuners.budget import refereed_trials
-    from ilc_gym.sim import ledger
-
-    counted = refereed_trials()
-    res = tuner.tune(budget, seed, env_kwargs)
-    counted = min(refereed_trials() - counted, int(budget))
-    res.extra["unrefereed_trials"] = ledger.trials_run() - start - counted
     return res

@@ -16,13 +16,16 @@ classes already imported, or installed entry points of ``ilc_gym.policies``
 
 The object found is a class (instantiated with no arguments) or an instance, with a
 ``search(task)`` method (the protocol :class:`agents.tuners.protocol.Tuner`), as every
-built-in tuner but the RL agents is (:class:`SearchTuner`; so a subclass of a built-in
-tuner is a tuner too). It never builds an env itself: the referee (:func:`referee`)
-builds the task, a :class:`Task`, and the tuner plays episodes of constant gains through
-:meth:`Task.evaluate`, :meth:`Task.evaluate_gains` or :meth:`Task.run`, or of gain
-policies (gains from the trial index and the observation, :mod:`agents.tuners.policies`)
-through :meth:`Task.play`, each of which charges each episode ``horizon`` trials on the
-env's own batched path (:class:`agents.tuners.budget.BudgetedEnv`, episode k reset with
+built-in tuner is (:class:`SearchTuner`; so a subclass of a built-in tuner is a tuner
+too). A learner trains on the task's charged vector env (:meth:`Task.vector_env`),
+selects on its validation episodes (:meth:`Task.validate`) and answers with a
+closed-loop episode (:meth:`Task.rollout`), as the RL agents do. A tuner never builds an
+env itself: the referee (:func:`referee`) builds the task, a :class:`Task`, and the
+tuner plays episodes of constant gains through :meth:`Task.evaluate`,
+:meth:`Task.evaluate_gains` or :meth:`Task.run`, or of gain policies (gains from the
+trial index and the observation, :mod:`agents.tuners.policies`) through
+:meth:`Task.play`, each of which charges each episode ``horizon`` trials on the env's
+own batched path (:class:`agents.tuners.budget.BudgetedEnv`, episode k reset with
 ``episode_seed(seed, k)``). A batch that does not fit in what is left, of gains or of
 policies alike, runs the episodes that fit (in the batch's order), then stops the tuner
 (:class:`BudgetSpent`) and charges it the whole budget, whatever it does next; the
@@ -58,7 +61,8 @@ from typing import Any
 import numpy as np
 
 from agents.tuners.budget import BudgetedEnv, Episodes, training_seed
-from agents.tuners.protocol import BudgetExceeded, Tuner, TuningResult
+from agents.tuners.evaluate import rollout_episodes, validation_sets
+from agents.tuners.protocol import INTERFACE_KEYS, BudgetExceeded, EnvConfig, Tuner, TuningResult
 from ilc_gym.envs.splits import HELD_OUT_START
 from ilc_gym.sim import ledger
 
@@ -127,9 +131,15 @@ class SearchTuner:
     def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any] | None) -> TuningResult:
         """The referee's run of this tuner within ``budget`` (:func:`referee`), the env
         kwargs recorded in ``extra``: ``run_tuner(self, budget, seed, env_kwargs)``."""
-        res = referee(self, budget, seed, env_kwargs, self.name)
+        res = referee(self, budget, seed, self.take_interface(env_kwargs), self.name)
         res.extra["env_kwargs"] = dict(env_kwargs or {})
         return res
+
+    def take_interface(self, env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+        """The task's env kwargs of ``env_kwargs``: all of them. A tuner that acts through
+        an interface of its own (the RL agents: ``action_mode``, ``base_gains``,
+        ``residual_decades``) takes those out here and keeps them."""
+        return dict(env_kwargs or {})
 
 
 def _play_seed(seed: object) -> int:
@@ -222,6 +232,82 @@ def _task_ops(benv: BudgetedEnv) -> MappingProxyType:
         ep, _ = benv.evaluate_policies(pols, per)
         return ep.returns if chosen is None else ep.returns.reshape(len(pols), n_each)
 
+    def stop_trials(asked: int) -> None:
+        nonlocal stopped
+        left = benv.remaining
+        stopped = True
+        benv.spent = budget
+        raise BudgetSpent(f"{asked} trials asked for, {left} left in the budget of {budget}: "
+                          "stopped and charged the whole budget")  # fmt: skip
+
+    def charge_step(n: int) -> None:
+        refuse_if_stopped()
+        if n > benv.remaining:
+            stop_trials(n)
+        benv.charge_simulated(n)
+
+    interfaces: dict[str, EnvConfig] = {}
+
+    def interface_cfg(interface: dict[str, Any]) -> EnvConfig:
+        bad = sorted(k for k in interface if k not in INTERFACE_KEYS)
+        if bad:
+            raise ValueError(f"{', '.join(map(repr, bad))}: a tuner chooses only how it acts "
+                             f"({', '.join(INTERFACE_KEYS)}); the task's env kwargs are the "
+                             "referee's")  # fmt: skip
+        key = repr(sorted((k, repr(v)) for k, v in interface.items()))
+        if key not in interfaces:
+            interfaces[key] = EnvConfig.from_env_kwargs(
+                {**benv.cfg.env_kwargs, "env_id": benv.cfg.env_id, **copy.deepcopy(interface)}
+            )
+        return interfaces[key]
+
+    vecs: list[Any] = []
+
+    def vector_env(n: int, interface: dict[str, Any]) -> Any:
+        from agents.sb3_vec import ChargedVecEnv, make_sb3_vec_env
+
+        refuse_if_stopped()
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 4096:
+            raise ValueError(f"vector_env: n must be an integer in [1, 4096], got {n!r}")
+        cfg = interface_cfg(interface)
+        raw = make_sb3_vec_env(int(n), seed=benv.seed, env_id=cfg.env_id, **cfg.env_kwargs)
+        vec = ChargedVecEnv(raw, charge_step, benv.log_training)
+        vecs.append(vec)
+        return vec
+
+    def validation_size(n: int | None) -> int:
+        return sum(len(seeds) for _, seeds in validation_sets(benv.cfg, n))
+
+    def validate(predictor: Any, n: int | None, interface: dict[str, Any]) -> np.ndarray:
+        refuse_if_stopped()
+        sets = validation_sets(interface_cfg(interface), n)
+        n_eps = sum(len(seeds) for _, seeds in sets)
+        if n_eps > max_episodes():
+            stop(n_eps, max_episodes())
+        returns = []
+        for cfg, seeds in sets:
+            ep = rollout_episodes(predictor, cfg, seeds)
+            steps = horizon if (ep.end < 0).any() else int(ep.end.max()) + 1
+            benv.charge_simulated(len(seeds) * steps)  # what the batch simulated
+            returns.extend(float(x) for x in ep.returns)
+        return np.asarray(returns)
+
+    def rollout(predictor: Any, seed: object, interface: dict[str, Any]) -> int:
+        s = _play_seed(seed)
+        refuse_if_stopped()
+        if max_episodes() < 1:
+            stop(1, 0)
+        ep = rollout_episodes(predictor, interface_cfg(interface), [s])
+        end = ep.ended_at(0)
+        benv.charge_simulated(horizon if end is None else end + 1, horizon)
+        return benv.log_closed_loop(ep, 0, s)["episode"]
+
+    def close() -> None:
+        for v in vecs:
+            v.close()
+        vecs.clear()
+        benv.close()
+
     constants = {"budget": budget, "seed": benv.seed, "horizon": horizon,
                  "gain_space": benv.gain_space, "env_id": benv.cfg.env_id,
                  "e_floor": benv.e_floor}  # fmt: skip
@@ -230,7 +316,9 @@ def _task_ops(benv: BudgetedEnv) -> MappingProxyType:
         "remaining": lambda: benv.remaining, "max_episodes": max_episodes,
         "history": lambda: copy.deepcopy(benv.log), "stopped": lambda: stopped,
         "env_kwargs": lambda: copy.deepcopy(benv.cfg.env_kwargs), "run": run, "note": note,
-        "replay": replay, "charge_lost": charge_lost, "play": play, "close": benv.close,
+        "replay": replay, "charge_lost": charge_lost, "play": play, "close": close,
+        "vector_env": vector_env, "validation_size": validation_size, "validate": validate,
+        "rollout": rollout,
     })  # fmt: skip
 
 
@@ -389,6 +477,40 @@ class Task:
         """
         return self._ops["play"](policies, seeds)
 
+    # -- closed-loop learners (RL agents) -----------------------------------------------
+    def vector_env(self, n: int, **interface: Any) -> Any:
+        """An SB3 ``VecEnv`` of ``n`` sub-envs of the task for an RL agent to train on:
+        every step costs ``n`` trials (one per sub-env), charged before it runs; a step
+        that does not fit stops the tuner (:class:`BudgetSpent`) and charges it the whole
+        budget, as for episodes. Sub-env i is seeded ``seed + i`` (SB3's convention; the
+        agent's own ``seed`` may reseed them), and every finished training episode is in
+        ``history`` (``"kind": "training"``). ``interface`` picks how the agent acts, and
+        only that (:data:`~agents.tuners.protocol.INTERFACE_KEYS`: ``action_mode``,
+        ``base_gains``, ``residual_decades``); any other key is refused
+        (``ValueError``). Closed with the task."""
+        return self._ops["vector_env"](n, interface)
+
+    def validation_size(self, n: int | None = None) -> int:
+        """The number of episodes one :meth:`validate` call plays (``n`` seeds asked for;
+        a deterministic task has one, the robot family one per validation draw)."""
+        return self._ops["validation_size"](n)
+
+    def validate(self, predictor: Any, n: int | None = None, **interface: Any) -> np.ndarray:
+        """Returns of a predictor (SB3's ``predict(obs, deterministic=True)``) played
+        closed loop on the task's validation episodes
+        (:func:`agents.tuners.evaluate.validation_sets`: ``n`` validation seeds, or on
+        the robot family its validation draws), for model selection. The seeds are held
+        out from training and disjoint from the test set. Charged the trials the batch
+        simulated; refused as :meth:`play` refuses a batch that does not fit."""
+        return self._ops["validate"](predictor, n, interface)
+
+    def rollout(self, predictor: Any, seed: int = 0, **interface: Any) -> int:
+        """One deterministic closed-loop episode of a predictor on the task, reset with
+        ``seed`` (an integer in [0, 2**32)); costs ``horizon`` trials. Its entry in
+        ``history`` (``"kind": "closed_loop"``) keeps its e_l^max history and the gains
+        it applied; returns its ``"episode"`` number, for ``Answer(episode=...)``."""
+        return self._ops["rollout"](predictor, seed, interface)
+
     def close(self) -> None:
         self._ops["close"]()
 
@@ -478,7 +600,7 @@ def referee(
         pass  # stopped by the referee: what it played stands, charged the whole budget
     finally:
         simulated = ledger.trials_run() - start
-        benv.close()
+        ops["close"]()  # the task's envs, and any training env it handed out
     episode = None
     notes: dict[str, Any] = {}
     if isinstance(answer, Answer):

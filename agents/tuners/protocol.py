@@ -9,9 +9,10 @@ total number of env trials (env steps) the tuner may spend: a constant-gain epis
 ``horizon`` trials costs ``horizon``. The task plays episodes on the env's batched path
 (:class:`agents.tuners.budget.BudgetedEnv`) and stops a tuner that asks for more than is
 left. The built-in tuners' ``tune(budget, seed, env_kwargs)`` is a shortcut for
-``run_tuner`` of the tuner itself. The RL agents (:mod:`agents.tuners.rl`) are the one
-exception for now: they train on their own vector env (:mod:`agents.sb3_vec`), an RL env
-step costs 1 and their evaluation episode is charged too.
+``run_tuner`` of the tuner itself. The RL agents (:mod:`agents.tuners.rl`) are tuners
+of the same kind: they train on the vector env the task hands out, where a step of each
+sub-env costs 1 (:meth:`agents.tuners.plugins.Task.vector_env`), and their validation
+and evaluation episodes are charged too.
 
 Scoring a result afterwards (:func:`agents.tuners.evaluate.evaluate`) is not charged: it
 is the referee, the same for every method, and runs the same env path
@@ -41,6 +42,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_HORIZON",
     "ENV_ID",
+    "INTERFACE_KEYS",
     "BudgetExceeded",
     "EnvConfig",
     "Tuner",
@@ -52,6 +54,10 @@ __all__ = [
 ENV_ID = "TT3000ILC-v0"
 #: Trials per episode = the env's ``budget`` kwarg (its default, 40).
 DEFAULT_HORIZON = 40
+#: env kwargs that choose how a tuner acts on the task, not the task itself: the action
+#: mode and the residual mode's base and range. An RL agent picks them for its own envs
+#: (:meth:`agents.tuners.plugins.Task.vector_env`); the referee judges on the task.
+INTERFACE_KEYS = ("action_mode", "base_gains", "residual_decades")
 
 
 class BudgetExceeded(RuntimeError):

@@ -1,22 +1,26 @@
-"""stable-baselines3 PPO, SAC and TD3 as tuners, in both action modes.
+"""stable-baselines3 PPO, SAC and TD3 as tuners, in three action modes.
 
 Hyperparameters live in ``agents/hyperparams/<algo>.yml``, one entry per env id
 (rl-zoo style: ``n_timesteps``, ``policy``, ``n_envs``, ``policy_kwargs``, the
-algorithm's own keys, and ``noise_type``/``noise_std`` for TD3). Training runs on the
-batched vector env of ``env_id`` through :func:`agents.sb3_vec.make_sb3_vec_env`.
-The budget is env steps = ILC trials, and it counts every episode the agent runs,
-training and its own evaluation: the result's gains are the schedule the trained
-policy applies in one deterministic episode of ``horizon`` trials on the env
-(``reset(seed=eval_seed)``, :func:`agents.tuners.evaluate.rollout_policy`), so training
-gets ``budget - horizon`` steps: ``total_timesteps`` is capped there and a callback
-stops collection before a vector step would overspend it (PPO's ``n_steps`` and the
-off-policy ``learning_starts`` are shrunk so that small budgets still learn).
-``trials_spent`` = training steps + ``horizon``. Scoring the result afterwards with
-the referee (:func:`agents.tuners.evaluate.evaluate`) is not charged, as for every method.
-The trials the agent's envs simulate (every training step of every sub-env, and the
-evaluation episode up to its end) are counted as refereed
-(:func:`agents.tuners.budget.count_refereed`), so an RL run comes out of
-:func:`agents.tuners.methods.run_tuner` with ``unrefereed_trials`` 0.
+algorithm's own keys, and ``noise_type``/``noise_std`` for TD3). An RL agent is a tuner
+like any other: it has ``search(task)`` and is run by the referee
+(:func:`agents.tuners.plugins.referee`), which counts its trials. It trains on the
+batched vector env the task hands out (:meth:`agents.tuners.plugins.Task.vector_env`,
+every step of every sub-env one charged trial), selects a checkpoint on the task's
+validation episodes if its loop asks for it (:meth:`~agents.tuners.plugins.Task.validate`,
+charged), and answers with the trained policy's deterministic episode of ``horizon``
+trials (``reset(seed=eval_seed)``, :meth:`~agents.tuners.plugins.Task.rollout`,
+charged ``horizon``): the result's gains are the schedule it applied there. Training
+gets what is left: ``total_timesteps`` is capped there and a callback stops collection
+before a vector step would overspend it (PPO's ``n_steps`` and the off-policy
+``learning_starts`` are shrunk so that small budgets still learn). Scoring the result
+afterwards with the referee (:func:`agents.tuners.evaluate.evaluate`) is not charged,
+as for every method.
+
+The action mode and the residual mode's base gains and range are the agent's way of
+acting, not the task (:data:`agents.tuners.protocol.INTERFACE_KEYS`): given among the
+env kwargs of :meth:`RLTuner.tune` (or ``run_tuner``), they go to the agent's envs; the
+task is the rest.
 
 Logs: SB3's CSV logger (plus TensorBoard if installed and asked for) under
 ``out_dir/logs``; the model is saved as ``out_dir/model.zip`` and loads with
@@ -28,8 +32,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import importlib.util
-import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -46,11 +49,9 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNormalize
 from torch import nn
 
-from agents.sb3_vec import make_sb3_vec_env
-from agents.tuners.budget import count_refereed
-from agents.tuners.evaluate import rollout_episodes, rollout_policy
 from agents.tuners.hyperparams import tuned_hyperparams_sha256
-from agents.tuners.protocol import ENV_ID, BudgetExceeded, EnvConfig, TuningResult
+from agents.tuners.plugins import Answer, SearchTuner
+from agents.tuners.protocol import ENV_ID, INTERFACE_KEYS, BudgetExceeded
 
 __all__ = [
     "ACTION_MODES",
@@ -218,32 +219,24 @@ def normalizer_stats(vec: Any) -> dict[str, Any] | None:
 
 class ValidationCallback(BaseCallback):
     """Every ``every`` training steps, the deterministic policy's mean return over the
-    validation episodes ``sets`` ([(EnvConfig, reset seeds)], held-out seeds that no
-    training episode meets); keeps the parameters (and normalizer statistics) of the
-    best one, for :meth:`restore_best`. Model selection on validation seeds only: the
-    test set is not touched. Every validation trial is counted (``trials``)."""
+    validation episodes, ``validate(predictor) -> returns`` (the task's
+    :meth:`~agents.tuners.plugins.Task.validate`: held-out seeds that no training episode
+    meets, each episode charged); keeps the parameters (and normalizer statistics) of
+    the best one, for :meth:`restore_best`. Model selection on validation seeds only:
+    the test set is not touched."""
 
-    def __init__(self, every: int, sets: list[tuple[Any, list[int]]]) -> None:
+    def __init__(self, every: int, validate: Callable[[Any], np.ndarray]) -> None:
         super().__init__()
         self.every = int(every)
-        self.sets = sets
+        self.validate = validate
         self.curve: list[dict[str, Any]] = []
-        self.trials = 0
         self.best: tuple[float, int, dict, dict | None] | None = None
         self._next = 0
 
     def _evaluate(self) -> None:
         stats = normalizer_stats(self.training_env)
         pred = NormalizedPredictor(self.model.policy, stats)
-        returns = []
-        for cfg, seeds in self.sets:
-            ep = rollout_episodes(pred, cfg, seeds)
-            returns.extend(float(x) for x in ep.returns)
-            n = sum(cfg.horizon if ep.ended_at(i) is None else ep.ended_at(i) + 1
-                    for i in range(len(seeds)))  # fmt: skip
-            count_refereed(n)
-            self.trials += n
-        mean = float(np.mean(returns))
+        mean = float(np.mean(self.validate(pred)))
         step = int(self.num_timesteps)
         self.curve.append({"train_steps": step, "validation_mean": mean})
         if self.best is None or mean > self.best[0]:
@@ -307,31 +300,6 @@ def _init_at_base(model: BaseAlgorithm, algo: str, log_std_init: float | None) -
             model.actor.log_std.bias.fill_(float(log_std_init))
     if algo == "td3":
         model.actor_target.load_state_dict(model.actor.state_dict())
-
-
-def _validation_sets(cfg: EnvConfig, loop: dict[str, Any]) -> list[tuple[EnvConfig, list[int]]]:
-    """The validation episodes of the task of ``cfg`` ([(EnvConfig, seeds)]), if the loop
-    asks for validation (``validate_every``): the task's validation seeds
-    (:func:`ilc_gym.validation_seeds`, ``validation_seeds`` of them); on the robot
-    family (``robot_family="train"``), the held-out draws of its validation set, one
-    validation seed each (:data:`ilc_gym.envs.splits.FAMILY_VALIDATION_DRAWS`)."""
-    if not loop.get("validate_every"):
-        return []
-    from ilc_gym.envs import splits
-
-    n = loop.get("validation_seeds")
-    kw = {**cfg.env_kwargs, "env_id": cfg.env_id}
-    if kw.get("robot_family") == "train":
-        seeds = splits.validation_seeds(False, 1)
-        return [(EnvConfig.from_env_kwargs({**kw, "robot_family": "heldout", "heldout_index": i}),
-                 seeds) for i in splits.FAMILY_VALIDATION_DRAWS]  # fmt: skip
-    task = {k: v for k, v in kw.items() if k not in ("action_mode", "base_gains",
-                                                      "residual_decades")}  # fmt: skip
-    from agents.tuners.evaluate import deterministic, split_seeds
-
-    # a deterministic task (TT3000ILC-v0) has one validation episode
-    n = None if deterministic(task) else n
-    return [(EnvConfig.from_env_kwargs(kw), split_seeds(task, "validation", n))]
 
 
 def _build_kwargs(algo: str, hp: dict, n_timesteps: int, n_envs: int) -> dict:
@@ -400,7 +368,7 @@ def load_model(path: str | Path, algo: str) -> BaseAlgorithm:
     return ALGOS[algo].load(str(path), device="cpu")
 
 
-class RLTuner:
+class RLTuner(SearchTuner):
     """An SB3 agent trained within the trial budget; result = its deterministic schedule.
 
     Args:
@@ -480,41 +448,58 @@ class RLTuner:
         #: the trained policy as a predictor of raw observations (a
         #: ``NormalizedPredictor``: observations normalized inside), after ``tune``
         self.predictor: Any = None
+        #: the residual mode's ``base_gains`` and ``residual_decades`` for the agent's envs
+        #: (:meth:`take_interface` takes them from the env kwargs)
+        self.interface: dict[str, Any] = {}
 
-    def tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
-        """Train within ``budget`` env steps (training + the evaluation episode) from
-        ``seed``; the result is the trained policy's deterministic schedule."""
+    def take_interface(self, env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+        """Split ``env_kwargs`` into the task (returned) and this agent's way of acting
+        (``base_gains``, ``residual_decades``: kept for its envs; an ``action_mode``
+        other than the agent's is refused)."""
+        kw = dict(env_kwargs or {})
+        mode = kw.pop("action_mode", self.action_mode)
+        if mode != self.action_mode:
+            raise ValueError(f"env_kwargs['action_mode'] is {mode!r}, but {self.name} acts in "
+                             f"the {self.action_mode!r} mode")  # fmt: skip
+        for key in INTERFACE_KEYS:
+            if key in kw:
+                self.interface[key] = kw.pop(key)
+        return kw
+
+    def search(self, task: Any) -> Answer:
+        """Train on the task's charged vector env (:meth:`agents.tuners.plugins.Task.vector_env`),
+        select a checkpoint on its validation episodes if the loop asks for it, then play
+        the trained policy's deterministic episode (reset seed ``eval_seed``): that
+        episode is the answer."""
         with torch_threads(self.torch_threads):
-            return self._tune(budget, seed, env_kwargs)
+            return self._search(task)
 
-    def _tune(self, budget: int, seed: int, env_kwargs: dict[str, Any]) -> TuningResult:
-        t0 = time.perf_counter()
-        env_kwargs = {**dict(env_kwargs or {}), "action_mode": self.action_mode}
-        cfg = EnvConfig.from_env_kwargs(env_kwargs)
+    def _search(self, task: Any) -> Answer:
+        interface = {**self.interface, "action_mode": self.action_mode}
+        budget, seed, horizon = task.budget, task.seed, task.horizon
         # deep copy: SB3 writes into policy_kwargs (e.g. SAC adds use_sde)
-        table = load_hyperparams(self.algo, cfg.env_id, setup=self.setup)
+        table = load_hyperparams(self.algo, task.env_id, setup=self.setup)
         hp = copy.deepcopy({**table, **self.overrides})
         loop = {k: hp.pop(k) for k in _LOOP_KEYS if k in hp}
         policy = hp.pop("policy", "MlpPolicy")
-        val_sets = _validation_sets(cfg, loop)
+        validating = bool(loop.get("validate_every"))
         n_timesteps = int(hp.pop("n_timesteps"))
         val_cost = 0
-        if val_sets:  # every validation episode is charged: reserve them
+        if validating:  # every validation episode is charged: reserve them
             every = int(loop["validate_every"])
-            per = sum(len(seeds) for _, seeds in val_sets) * cfg.horizon
+            per = task.validation_size(loop.get("validation_seeds")) * horizon
             val_cost = (-(-min(n_timesteps, int(budget)) // every) + 1) * per
-        train_budget = int(budget) - cfg.horizon - val_cost  # the evaluation episode too
+        train_budget = int(budget) - horizon - val_cost  # the evaluation episode too
         n_timesteps = min(n_timesteps, train_budget)
         n_envs = min(int(hp.pop("n_envs", 8)), n_timesteps)
         if n_envs < 1:
             raise BudgetExceeded(
                 f"{self.name}: budget {budget} allows no training step besides the "
-                f"{cfg.horizon}-trial evaluation episode"
+                f"{horizon}-trial evaluation episode"
             )
         kw = _build_kwargs(self.algo, hp, n_timesteps, n_envs)
-        # cfg.env_kwargs: the env id's registered defaults (e.g. the vertical arm) applied
         # VecMonitor: episode returns in SB3's logs (rollout/ep_rew_mean); numbers unchanged
-        vec = VecMonitor(make_sb3_vec_env(n_envs, seed=seed, env_id=cfg.env_id, **cfg.env_kwargs))
+        vec = VecMonitor(task.vector_env(n_envs, **interface))
         if loop.get("end_is_terminal"):
             vec = EndIsTerminal(vec)
         norm = loop.get("normalize")
@@ -540,32 +525,34 @@ class RLTuner:
         if formats:
             model.set_logger(Logger(folder=None, output_formats=formats))
         cb = BudgetCallback(train_budget)
-        vcb = ValidationCallback(int(loop["validate_every"]), val_sets) if val_sets else None
+        vcb = None
+        if validating:
+            n_val = loop.get("validation_seeds")
+            vcb = ValidationCallback(
+                int(loop["validate_every"]), lambda p: task.validate(p, n_val, **interface)
+            )
+        spent0 = task.spent
         try:
             model.learn(total_timesteps=n_timesteps, callback=[cb, vcb] if vcb else cb)
         finally:
             vec.close()
             model.logger.close()  # flush and close the CSV (and TensorBoard) files
-            count_refereed(model.num_timesteps)  # every sub-env's trial of every step
         stats = normalizer_stats(vec)
         selected: dict[str, Any] = {}
         if vcb is not None:
             step, mean, stats = vcb.restore_best()
             selected = {
                 "validation_curve": vcb.curve, "selected_train_steps": step,
-                "selected_validation_mean": mean, "validation_trials": vcb.trials,
+                "selected_validation_mean": mean,
+                "validation_trials": task.spent - spent0 - int(model.num_timesteps),
             }  # fmt: skip
-        # training + validation + the evaluation episode
-        spent = int(model.num_timesteps) + (vcb.trials if vcb else 0) + cfg.horizon
-        if spent > budget:  # the callback makes this unreachable; keep the guard loud
-            raise BudgetExceeded(f"{self.name} spent {spent} > budget {budget}")
         self.model = model
         extra: dict[str, Any] = {
             "algo": self.algo,
             "action_mode": self.action_mode,
             "n_envs": n_envs,
             "train_steps": int(model.num_timesteps),
-            "eval_trials": cfg.horizon,
+            "eval_trials": horizon,
             "eval_seed": self.eval_seed,
             "hyperparams": {k: v for k, v in kw.items() if k != "action_noise"},
         }
@@ -583,20 +570,5 @@ class RLTuner:
             extra["model_path"] = str(self.out_dir / rec["path"])
             extra["model_sha256"] = rec["sha256"]
         self.predictor = NormalizedPredictor(model, stats)
-        e, schedule, div = rollout_policy(
-            self.predictor, {**cfg.env_kwargs, "env_id": cfg.env_id}, self.eval_seed
-        )
-        count_refereed(cfg.horizon if div is None else div + 1)  # the episode, to its end
-        log = [{**ep, "method": self.name} for ep in cb.episodes]
-        return TuningResult(
-            method=self.name,
-            seed=int(seed),
-            gains=schedule,
-            e_max=e,
-            diverged_at=div,
-            trials_spent=spent,
-            budget=int(budget),
-            wall_time=time.perf_counter() - t0,
-            log=log,
-            extra=extra,
-        )
+        episode = task.rollout(self.predictor, self.eval_seed, **interface)
+        return Answer(episode=episode, extra=extra)
