@@ -15,7 +15,8 @@ DIGITAL = "TT3000DigitalILC-v0"
 
 
 def test_the_shipped_archive_is_the_committed_folders_built_again(tmp_path):
-    doc = archive.build_archive([archive.RESULTS / n for n in archive.ARCHIVE_SOURCES], 1)
+    version = archive.read_archive()["version"]
+    doc = archive.build_archive([archive.RESULTS / n for n in archive.ARCHIVE_SOURCES], version)
     out = archive.write_archive(doc, tmp_path / "a.json.gz")
     assert out.read_bytes() == archive.shipped_archive().read_bytes()  # same runs, same bytes
     assert out.stat().st_size < 3_000_000  # a few MB at most: it goes in the wheel
@@ -30,8 +31,13 @@ def test_the_shipped_archive_holds_the_ladders_the_sequential_baselines_and_the_
     runs = [r for s in doc["sources"] for r in s["runs"]]
     seq = {r["method"] for s in doc["sources"] if s["name"] == "sequential" for r in s["runs"]}
     assert {"cmaes-switch", "cmaes-schedule", "cmaes-constant"} <= seq
-    rl = [r for r in runs if r["method"].removesuffix("-inc") in ("ppo", "sac", "td3")]
+    rl = [r for r in runs if r["method"].split("-")[0] in ("ppo", "sac", "td3")]
     assert rl and all(r["answer"] is None and r["no_answer"] for r in rl)  # said so
+    # the RL agents set up by field practice, on each task, with their test-set verdicts
+    study = {(s["task"], r["method"]) for s in doc["sources"] if s["kind"] == "rl-study"
+             for r in s["runs"]}  # fmt: skip
+    assert {(t, f"{a}-zoo-res") for t in (DIGITAL, "TT3000ILC-v0")
+            for a in ("ppo", "sac", "td3")} <= study  # fmt: skip
     for r in runs:  # method, budget, seed, the referee's verdict and the answer
         assert {"method", "budget", "seed", "test", "answer"} <= set(r)
     assert archive.comparison_points(doc, DIGITAL) == {

@@ -227,7 +227,7 @@ ARCHIVE_FORMAT = "ilc-gym-archive/1"
 #: the version of the archive's run record (:data:`ARCHIVE_RUN_FIELDS`)
 ARCHIVE_RUN_SCHEMA = 1
 #: the folders under :data:`RESULTS` the shipped archive is built from
-ARCHIVE_SOURCES = ("ladder_digital", "ladder_v0", "sequential")
+ARCHIVE_SOURCES = ("ladder_digital", "ladder_v0", "sequential", "rl_study")
 #: where the shipped archive is, in the package ``agents`` (package data: any install)
 SHIPPED = ("study", "data", "archive.json.gz")
 #: field -> JSON type of an archive run; ``answer`` is ``{"gains": [4 floats]}``,
@@ -363,17 +363,52 @@ def _sequential_source(folder: Path, config: dict[str, Any]) -> list[dict[str, A
     return out
 
 
+def _rl_study_source(folder: Path, config: dict[str, Any]) -> list[dict[str, Any]]:
+    """The RL agents set up by field practice (``ilc-gym rl-study``): one run per (task,
+    algorithm, seed) of its main rows, judged on the sequential study's test episodes; its
+    ablation rows (one change at a time, at a tenth of the steps) are a diagnostic and are
+    left out."""
+    from agents.tuners.evaluate import verdict
+
+    jobs = {p.stem: read_job_file(p)[0] for p in sorted((folder / "jobs").glob("*.json"))}
+    out = []
+    for task in config["tasks"]:
+        runs = []
+        for key, rl in jobs.items():
+            parts = key.split("__")
+            if len(parts) != 3 or parts[0] != task:
+                continue
+            test = verdict(rl["returns"], "test")
+            test["diverged"] = int(rl["diverged"])
+            suffix = {"residual": "-res", "increment": "-inc"}.get(rl["mode"], "")
+            runs.append({"method": f"{parts[1]}{suffix}", "budget": int(rl["trials_spent"]),
+                         "seed": int(rl["seed"]), "trials_spent": int(rl["trials_spent"]),
+                         "test": test, "answer": None,
+                         "no_answer": "an RL policy played closed loop (its model file is not "
+                         "in the archive), so its verdict cannot be judged again"})  # fmt: skip
+        for r in runs:
+            check_archive_run(r)
+        src = {"name": folder.name, "kind": "rl-study", "task_name": task,
+               "env_kwargs": SEQUENTIAL_TASKS[task], "command": _command_text(folder),
+               "runs": runs}  # fmt: skip
+        if task == "family":
+            src["judged_on"] = "held-out draws 0-15 x seeds 9000-9002 (ilc-gym headroom)"
+        out.append(src)
+    return out
+
+
 def _command_text(folder: Path) -> str:
     p = folder / "command.txt"
     return read_text_nofollow(p).strip() if p.is_file() else ""
 
 
 def build_archive(folders: list[str | Path], version: int) -> dict[str, Any]:
-    """The archive of the runs in ``folders`` (``ilc-gym ladder`` and ``ilc-gym
-    sequential`` result folders), data version ``version``: one source per folder and
-    task, each with its env kwargs, the command that made it and its runs (method,
-    budget, seed, trials spent, the referee's test-set verdict and the final answer). A
-    run whose (task, method, budget, seed) an earlier folder holds is left out."""
+    """The archive of the runs in ``folders`` (``ilc-gym ladder``, ``ilc-gym
+    sequential`` and ``ilc-gym rl-study`` result folders), data version ``version``: one
+    source per folder and task, each with its env kwargs, the command that made it and
+    its runs (method, budget, seed, trials spent, the referee's test-set verdict and the
+    final answer). A run whose (task, method, budget, seed) an earlier folder holds is
+    left out."""
     import ilc_gym
     from agents.study import scores
 
@@ -388,8 +423,11 @@ def build_archive(folders: list[str | Path], version: int) -> dict[str, Any]:
             got = _ladder_source(folder, config)
         elif kind == "sequential":
             got = _sequential_source(folder, config)
+        elif kind == "rl-study":
+            got = _rl_study_source(folder, config)
         else:
-            raise ValueError(f"{folder} holds an ilc-gym {kind} run, not a ladder or sequential")
+            raise ValueError(f"{folder} holds an ilc-gym {kind} run, not a ladder, sequential "
+                             "or rl-study one")  # fmt: skip
         for src in got:
             task = scores.task_key(src["env_kwargs"])
             if src.get("task_name") == "family":

@@ -1,12 +1,13 @@
 """``ilc-gym archive``: the archive of baseline runs as one file.
 
 ``ilc-gym archive build FOLDER... --version N --out FILE`` makes an archive file from
-result folders (``ilc-gym ladder`` and ``ilc-gym sequential`` ones): one source per
-folder and task, each run with its method, task, budget, seed, trials spent, the
-referee's test-set verdict and its final answer (gains or a gain policy; a run whose
-answer cannot be judged again, an RL policy, says why). The file is compact JSON,
-gzip-compressed, schema-versioned and checksummed (sha256 over its runs), and the same
-runs give the same bytes. ``ilc-gym leaderboard --archive FILE`` compares against it.
+result folders (``ilc-gym ladder``, ``ilc-gym sequential`` and ``ilc-gym rl-study``
+ones): one source per folder and task, each run with its method, task, budget, seed,
+trials spent, the referee's test-set verdict and its final answer (gains or a gain
+policy; a run whose answer cannot be judged again, an RL policy, says why). The file is
+compact JSON, gzip-compressed, schema-versioned and checksummed (sha256 over its runs),
+and the same runs give the same bytes. ``ilc-gym leaderboard --archive FILE`` compares
+against it.
 
 ``ilc-gym archive show [FILE]`` checks a file (default: the archive shipped in the
 package) and prints its version, its sources and its comparison points (budgets and
@@ -16,7 +17,7 @@ The package's archive is built from a source checkout by::
 
     ilc-gym archive build experiments/results/ladder_digital \\
         experiments/results/ladder_v0 experiments/results/sequential \\
-        --version 1 --out agents/study/data/archive.json.gz
+        experiments/results/rl_study --version 2 --out agents/study/data/archive.json.gz
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def _main(argv: list[str]) -> int:
     sub = p.add_subparsers(dest="action", required=True, metavar="{build,show}")
     b = sub.add_parser("build", help="make an archive file from result folders")
     b.add_argument("folders", nargs="+", type=Path, metavar="FOLDER",
-                   help="ilc-gym ladder or sequential result folders")  # fmt: skip
+                   help="ilc-gym ladder, sequential or rl-study result folders")  # fmt: skip
     b.add_argument(
         "--version",
         type=int,

@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import argparse
 import html
+import itertools
 import json
 import math
 import sys
@@ -121,7 +122,8 @@ def md_escape(text: object) -> str:
     special characters as entities, Markdown's link, code, emphasis and table characters
     backslash-escaped, line breaks as spaces."""
     t = " ".join(str(text).splitlines())
-    t = html.escape(t.replace("\\", "\\\\"), quote=True)
+    # quotes stay: in element text (all a table cell or a note is) they are harmless
+    t = html.escape(t.replace("\\", "\\\\"), quote=False)
     for ch in "|`*[]":
         t = t.replace(ch, "\\" + ch)
     return t
@@ -228,6 +230,7 @@ def _refereed(folder: Path, recs: list[dict[str, Any]], notes: list[str]) -> lis
     """``recs`` without the runs that simulated trials outside their budget, each dropped
     run and each stopped one named in ``notes``."""
     kept = []
+    unjudged: dict[tuple[str, str], list[tuple[int, int]]] = {}  # (method, why) -> runs
     for r in recs:
         where = f"{r['method']} at budget {r['budget']}, seed {r['seed']}"
         outside = r.get("unrefereed_trials", OPTIONAL_DEFAULTS["unrefereed_trials"])
@@ -239,13 +242,34 @@ def _refereed(folder: Path, recs: list[dict[str, Any]], notes: list[str]) -> lis
         if not v or "mean" not in v:
             why = (v or {}).get("unavailable", "it has no test-set verdict (rerun its ladder "
                                                "with this version to judge it)")  # fmt: skip
-            notes.append(f"{folder}: {where} left out: not judged on the test set ({why})")
+            unjudged.setdefault((r["method"], why), []).append((r["budget"], r["seed"]))
             continue
         if r.get("stopped", OPTIONAL_DEFAULTS["stopped"]):
             notes.append(f"{folder}: {where} was stopped for asking more than its budget "
                          "and is charged the whole budget")  # fmt: skip
         kept.append(r)
+    for (method, why), runs in unjudged.items():  # one note per method and reason
+        notes.append(f"{folder}: {method}'s {len(runs)} run(s) left out ({_runs_text(runs)}): "
+                     f"not judged on the test set ({why})")  # fmt: skip
     return kept
+
+
+def _runs_text(runs: list[tuple[int, int]]) -> str:
+    """(budget, seed) pairs as "budget 200, seeds 0-9; budget 1000, seed 3"."""
+    by: dict[int, list[int]] = {}
+    for b, sd in runs:
+        by.setdefault(b, []).append(sd)
+    parts = []
+    for b in sorted(by):
+        seeds = sorted(set(by[b]))
+        spans, lo = [], seeds[0]
+        for prev, cur in itertools.pairwise([*seeds, None]):
+            if cur is None or cur != prev + 1:
+                spans.append(str(lo) if lo == prev else f"{lo}-{prev}")
+                lo = cur
+        word = "seed" if len(seeds) == 1 else "seeds"
+        parts.append(f"budget {b}, {word} {', '.join(spans)}")
+    return "; ".join(parts)
 
 
 def archive_sources(doc: dict[str, Any], notes: list[str]) -> list[dict[str, Any]]:
@@ -738,7 +762,7 @@ def _main(argv: list[str]) -> int:
         arch["comparison_points"] = {
             t: {str(b): sd for b, sd in comparison_points(archive, t).items()} for t in tab
         }
-    atomic_write_text(out / "leaderboard.json", json.dumps({
+    atomic_write_text(out / "leaderboard.json", json.dumps(allow_nan=False, obj={
         "scores_version": scores.SCORES_VERSION, "run_schema_version": RUN_SCHEMA_VERSION,
         "archive": arch, "folders": [str(f) for f in args.runs],
         "references": {t: scores.references()[t] for t in tab},
@@ -749,7 +773,9 @@ def _main(argv: list[str]) -> int:
         "unchecked": [{k: r[k] for k in ("task", "method", "budget", "seed")}
                       for r in runs if r["unchecked"]],
         "table": tab, "targets": targets.tolist(), "notes": notes,
-        "ecdf": {f"{t} | {m}": {"trials": grid.tolist(), "fraction": y.tolist()}
+        # past a method's largest budget a curve has no value: null there (JSON has no NaN)
+        "ecdf": {f"{t} | {m}": {"trials": grid.tolist(),
+                                "fraction": [None if np.isnan(v) else float(v) for v in y]}
                  for (t, m), y in curves.items()},
     }, indent=1), "--out", root=out)  # fmt: skip
     _plot(curves, grid, args.targets, out / "leaderboard_ecdf.png")
