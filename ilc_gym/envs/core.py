@@ -48,7 +48,7 @@ from ilc_gym.envs.reward import RewardConfig, trial_reward
 from ilc_gym.envs.robot_family import ROBOT_FAMILY_SPLITS, RobotFamily, RobotTask, check_family
 from ilc_gym.physics.mismatch import draw_model, heldout_models
 from ilc_gym.physics.trajectory import TRAJECTORIES, DesiredTrajectory, get_trajectory
-from ilc_gym.sim.digital import DigitalSimulator
+from ilc_gym.sim.digital import DigitalSimulator, kernel_choice
 from ilc_gym.sim.learning_run import LearningRun, RunGroup
 from ilc_gym.sim.simulator import (
     DEFAULT_DIVERGENCE_BOUND,
@@ -171,6 +171,7 @@ class EnvCore:
         velocity: str | None = None,
         velocity_cutoff: float | None = None,
         q_filter_cutoff: float | None = None,
+        kernel: str | None = None,
         encoder_offset: str = "random",
         friction: str = DEFAULT_FRICTION,
         friction_eps: float = DEFAULT_FRICTION_EPS,
@@ -239,10 +240,11 @@ class EnvCore:
                 if given != {"n_samples": DEFAULT_N_SAMPLES, "operator": "previous"}[key]:
                     raise ValueError(f"{key} is not an option of controller='digital'")
             chosen = {k: DIGITAL_DEFAULTS[k] if v is None else v for k, v in digital_kw.items()}
+            chosen["kernel"] = kernel_choice(kernel)  # None: $ILC_GYM_KERNEL or "default"
             self.sim = DigitalSimulator(**chosen, **sim_kw)
             self._sim_kw = {**chosen, **sim_kw}
         else:
-            for key, v in digital_kw.items():
+            for key, v in {**digital_kw, "kernel": kernel}.items():
                 if v is not None:
                     raise ValueError(f"{key} needs controller='digital' (got {v!r})")
             self.sim = ILCSimulator(n_samples=n_samples, operator=operator, **sim_kw)

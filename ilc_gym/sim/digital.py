@@ -34,6 +34,14 @@ setting                default       physical reason / how to switch it off
                                      gains; None: no saturation
 =====================  ============  ===========================================
 
+``kernel`` picks the compiled kernel, not the physics: "default"
+(:mod:`ilc_gym.sim.digital_kernel`, libm, one run per thread) or "simd"
+(:mod:`ilc_gym.sim.digital_simd`, the runs of a batch side by side in SIMD lanes with
+vectorized sin/cos/tanh, several times the throughput; the same seed gives the same
+bits at any batch size, within a few ulp of libm per call, not bit for bit the
+default's). Unset, the environment variable ``ILC_GYM_KERNEL`` decides
+(:func:`kernel_choice`), else "default".
+
 The sample period is ``Ts = duration / round(duration * sample_rate)`` so that the
 samples end exactly at the end of the trial (at 1 kHz over 2 pi s: 6,283 intervals,
 6,284 samples, Ts = 1.00003 ms).
@@ -42,14 +50,15 @@ samples end exactly at the end of the trial (at 1 kHz over 2 pi s: 6,283 interva
 from __future__ import annotations
 
 import math
+import os
 from typing import ClassVar
 
 import numpy as np
 
 from ilc_gym.common.gains import validate_gains, validate_schedule
-from ilc_gym.common.validate import check_bool, check_int, check_real, finite_array
+from ilc_gym.common.validate import check_bool, check_choice, check_int, check_real, finite_array
 from ilc_gym.physics.trajectory import get_trajectory
-from ilc_gym.sim import digital_kernel, kernel, ledger
+from ilc_gym.sim import digital_kernel, digital_simd, kernel, ledger
 from ilc_gym.sim.learning_run import LearningRun
 from ilc_gym.sim.simulator import (
     BatchResult,
@@ -60,13 +69,37 @@ from ilc_gym.sim.simulator import (
     batch_schedules,
 )
 
-__all__ = ["DEFAULT_ENCODER_COUNTS", "DEFAULT_TORQUE_LIMITS", "VELOCITY_MODES", "DigitalSimulator"]
+__all__ = [
+    "DEFAULT_ENCODER_COUNTS",
+    "DEFAULT_TORQUE_LIMITS",
+    "KERNELS",
+    "VELOCITY_MODES",
+    "DigitalSimulator",
+    "kernel_choice",
+]
 
 DEFAULT_SAMPLE_RATE = 1000.0  # [Hz]
 DEFAULT_ENCODER_COUNTS = 2**18  # [counts/rev]
 DEFAULT_TORQUE_LIMITS = (2.5, 1.0)  # [N m] U^max of eq. (1)
 VELOCITY_MODES = ("difference", "ideal")
 _NO_NOISE = np.zeros((0, 4))
+#: ``kernel``: the compiled kernel of the digital task (see the module docstring)
+KERNELS = ("default", "simd")
+#: the environment variable that picks the kernel when ``kernel`` is not given
+KERNEL_ENV_VAR = "ILC_GYM_KERNEL"
+
+
+def kernel_choice(kernel: str | None = None) -> str:
+    """The digital kernel to use: ``kernel`` if given, else ``$ILC_GYM_KERNEL``, else
+    "default"; validated against :data:`KERNELS` (the one place that reads the variable)."""
+    if kernel is None:
+        env = os.environ.get(KERNEL_ENV_VAR, "")
+        if env == "":
+            return "default"
+        if env not in KERNELS:
+            raise ValueError(f"{KERNEL_ENV_VAR} must be one of {KERNELS}, got {env!r}")
+        return env
+    return check_choice(kernel, "kernel", KERNELS)
 
 
 class DigitalSimulator(ILCSimulator):
@@ -85,6 +118,8 @@ class DigitalSimulator(ILCSimulator):
         q_filter_cutoff: [Hz] -3 dB frequency of the zero-phase Q-filter of the
             learning update (0: none); below the Nyquist frequency.
         torque_limits: (U1^max, U2^max) [N m] (default (2.5, 1.0)); None: no limit.
+        kernel: "default" or "simd" (see the module docstring); None:
+            ``$ILC_GYM_KERNEL`` or "default".
         Other keywords: those of :class:`ilc_gym.ILCSimulator` (plant, model, friction,
             trajectory, divergence bound, joint limits, load torque), except
             ``n_samples`` (set by the rate) and ``operator`` (L = A_hat(q_l), eq. 10).
@@ -103,8 +138,11 @@ class DigitalSimulator(ILCSimulator):
         velocity_cutoff: float = 100.0,
         q_filter_cutoff: float = 20.0,
         torque_limits: object = DEFAULT_TORQUE_LIMITS,
+        kernel: str | None = None,
         **kwargs: object,
     ) -> None:
+        #: "default" or "simd": which compiled kernel runs the trials
+        self.kernel = kernel_choice(kernel)
         for key in ("n_samples", "operator"):
             if key in kwargs:
                 raise ValueError(f"{key} is not an option of the digital task (see sample_rate)")
@@ -273,9 +311,19 @@ class DigitalSimulator(ILCSimulator):
             _NO_NOISE if noise is None else finite_array(noise, (n, 4), "noise"),
         )  # fmt: skip
         ledger.add(1)  # its runs count in LearningRun.trial
-        status = digital_kernel.trial(
-            self.pt, pe, self.traj, self.ctl, *args, y, q, tau, u_nx, stats,
-        )  # fmt: skip
+        if self.kernel == "simd":  # a batch of one, the lane code of every batch size
+            st = np.zeros(1, dtype=np.int64)
+            x0_, off_, u_, g_, bound, ext_, noise_ = args
+            digital_simd.trial_batch(
+                self.pt[None], pe[None], self.traj, self.ctl, x0_[None], off_[None], u_[None],
+                g_[None], bound, ext_[None], noise_[None], y[None], q[None], tau[None],
+                u_nx[None], stats[None], st,
+            )  # fmt: skip
+            status = int(st[0])
+        else:
+            status = digital_kernel.trial(
+                self.pt, pe, self.traj, self.ctl, *args, y, q, tau, u_nx, stats,
+            )  # fmt: skip
         res = TrialResult(
             float(stats[0]), stats[1:3].copy(), float(stats[3]), status != 0,
             float(stats[4]), int(stats[5]), int(stats[6]),

@@ -12,14 +12,17 @@ and :mod:`ilc_gym.sim.digital_kernel` (the sampled-data loop,
 
 One run calls the kernel's serial ``trial`` on row views; several runs call its
 parallel ``trial_batch``. Both run the same compiled ``trial`` per run, so a batch
-gives its runs' numbers bit for bit.
+gives its runs' numbers bit for bit. A digital simulator with ``kernel="simd"`` sends
+every trial, one run or many, to :func:`ilc_gym.sim.digital_simd.trial_batch` (the
+runs side by side in SIMD lanes, compiled on first use), whose lane code is the same
+at every batch size.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ilc_gym.sim import digital_kernel, kernel, ledger
+from ilc_gym.sim import digital_kernel, digital_simd, kernel, ledger
 from ilc_gym.sim.simulator import ILCSimulator
 
 __all__ = ["LearningRun", "RunGroup"]
@@ -65,6 +68,8 @@ class LearningRun:
         self.sim = sim
         self.n_runs = nb
         self.digital = sim.digital  # which kernel: the simulator says
+        #: the batch-inner SIMD kernel of the digital task (kernel="simd")
+        self.simd = self.digital and getattr(sim, "kernel", "default") == "simd"
         self.pt = _rows(sim.pt, nb)
         self.pe = _rows(sim.pe, nb)
         self.x0 = _rows(sim.x0, nb)
@@ -99,7 +104,13 @@ class LearningRun:
         """
         sim = self.sim
         ledger.add(self.n_runs)
-        if self.n_runs == 1:
+        if self.simd:  # compiled on first use
+            digital_simd.trial_batch(
+                self.pt, self.pe, sim.traj, sim.ctl, self.x0, self.offset, self.u, gains,
+                sim.divergence_bound, self.ext, self.noise, self.y, self.q, self.tau, self.u_next,
+                self.stats, self.status,
+            )  # fmt: skip
+        elif self.n_runs == 1:
             self._trial_one(gains[0])
         elif self.digital:
             digital_kernel.trial_batch(
