@@ -135,7 +135,7 @@ def _params(S, base, i):
     )  # fmt: skip
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _hold_lanes(S, nw, hs, gravity):
     """One classical RK4 step of eq. (6) over ``hs`` in every lane, torque held."""
     hh = 0.5 * hs
@@ -166,7 +166,7 @@ def _quantize(x, delta, offset):
     return x if delta == 0.0 else qx
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _sample_lanes(S, nw, tr, ctl, k, noisy, bound, gravity):
     """Sample k in every lane: divergence check and stats, encoder, velocity estimate,
     eq. (3) feedback, eq. (2) update at k - 1 with Q's forward step, the delayed and
@@ -258,7 +258,7 @@ def _sample_lanes(S, nw, tr, ctl, k, noisy, bound, gravity):
         S[_T2 * W + i] = min(max(ur2, -umax2), umax2) + S[_LOAD2 * W + i]
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _last_lanes(S, nw, ts, kq):
     """Eq. (2) at the last sample (e_N = e_{N-2}) and Q's forward step, every lane."""
     b0, b1, a1, a2 = _q_coefficients(kq)

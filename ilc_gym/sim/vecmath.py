@@ -13,15 +13,17 @@ Accuracy, against glibc's ``math.*`` (tests/test_digital_simd.py measures it):
 
 - :func:`sincos`: Cody-Waite reduction by pi/2 in three parts (fdlibm's 33-bit split:
   ``n (pi/2)_1`` and ``n (pi/2)_2`` are exact for ``|n| < 2**20``), then fdlibm's
-  minimax kernels of degree 13 (sin) and 14 (cos) on [-pi/4, pi/4] and the quadrant
-  by selects. Within 2 ulp of libm for ``|x| <= 1e5`` (:data:`SINCOS_RANGE`; beyond it
-  the reduction loses bits; the kernel's arguments are joint angles, bounded by the
+  minimax kernels of degree 13 (sin) and 14 (cos) on [-pi/4, pi/4] (evaluated by
+  Estrin's scheme) and the quadrant by selects. Within 1 ulp of libm for
+  ``|x| <= 1e3`` and 2 ulp for ``|x| <= 1e5`` (:data:`SINCOS_RANGE`; beyond it the
+  reduction loses bits; the kernel's arguments are joint angles, bounded by the
   divergence bound of 1e3 rad while a run lives).
-- :func:`tanh`: ``expm1(2|x|)`` by reduction ``a = k ln 2 + r`` (fdlibm's split of
-  ln 2), a degree-13 Taylor polynomial for expm1(r) on |r| <= ln 2 / 2 and
-  ``2**k`` built in the exponent bits; then ``1 - 2 / (t + 2)`` for |x| >= 1 and
-  ``-t / (t + 2)`` of ``t = expm1(-2|x|)`` below (no cancellation); exactly +-1 for
-  |x| >= 19.1, where tanh rounds to +-1 (1 - tanh(19.1) < 2**-54). Within 3 ulp of
+- :func:`tanh`: ``e^(2|x|) = 2**k e^r`` by reduction ``2|x| = k ln 2 + r`` (fdlibm's
+  split of ln 2), ``e^r = (E + rO) / (E - rO)`` the Pade [6/6] approximant (E, O even
+  polynomials of degree 6 and 4; its error is below 2e-19 on |r| <= ln 2 / 2),
+  ``2**k`` built in the exponent bits, and tanh = (e^(2|x|) - 1) / (e^(2|x|) + 1)
+  multiplied out into one division without cancellation; exactly +-1 for
+  |x| >= 19.1, where tanh rounds to +-1 (1 - tanh(19.1) < 2**-54). Within 4 ulp of
   libm over the reals.
 """
 
@@ -38,7 +40,7 @@ __all__ = ["SINCOS_RANGE", "SINCOS_ULP", "TANH_ULP", "cos", "sincos", "tanh"]
 SINCOS_RANGE = 1.0e5
 #: stated bounds in ulp of the result against libm (tests/test_digital_simd.py)
 SINCOS_ULP = 2
-TANH_ULP = 3
+TANH_ULP = 4
 
 _TWO_OVER_PI = 6.36619772367581382433e-01
 # pi/2 = _PIO2_1 + _PIO2_2 + _PIO2_2T (fdlibm e_rem_pio2.c): the first two have 33
@@ -63,6 +65,12 @@ _C6 = -1.13596475577881948265e-11
 _LN2_HI = 6.93147180369123816490e-01
 _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e00
+# the Pade [6/6] approximant of e^r: coefficients (12 - j)! 6! / (12! j! (6 - j)!)
+_P2 = 5.0 / 44.0
+_P3 = 1.0 / 66.0
+_P4 = 1.0 / 792.0
+_P5 = 1.0 / 15840.0
+_P6 = 1.0 / 665280.0
 #: |x| from which tanh(x) rounds to +-1 in double precision
 TANH_SATURATION = 19.1
 # 1.5 * 2**52: k + _ROUND_MAGIC holds the integer k in its low mantissa bits
@@ -93,8 +101,9 @@ def sincos(x):
     n = np.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_2T  # x - n pi/2 in [-pi/4, pi/4]
     z = r * r
-    s = r + z * r * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
-    w = z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    z2 = z * z  # Estrin's scheme: shorter dependency chains than Horner's
+    s = r + z * r * (_S1 + z * ((_S2 + z * _S3) + z2 * ((_S4 + z * _S5) + z2 * _S6)))
+    w = z * ((_C1 + z * _C2) + z2 * ((_C3 + z * _C4) + z2 * (_C5 + z * _C6)))
     hz = 0.5 * z
     v = 1.0 - hz
     c = v + (((1.0 - v) - hz) + z * w)
@@ -114,37 +123,19 @@ def cos(x):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _expm1(a):
-    """exp(a) - 1 for a in [-40, 40] (reduction by ln 2, degree-13 Taylor in r)."""
-    k = np.floor(a * _INV_LN2 + 0.5)
-    r = (a - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln 2 / 2 (+ rounding)
-    p = (
-        1.0 / 6.0
-        + r * (1.0 / 24.0
-        + r * (1.0 / 120.0
-        + r * (1.0 / 720.0
-        + r * (1.0 / 5040.0
-        + r * (1.0 / 40320.0
-        + r * (1.0 / 362880.0
-        + r * (1.0 / 3628800.0
-        + r * (1.0 / 39916800.0
-        + r * (1.0 / 479001600.0
-        + r * (1.0 / 6227020800.0))))))))))
-    )  # fmt: skip
-    em = r + r * r * (0.5 + r * p)  # expm1(r)
-    s = _pow2(k)
-    return s * em + (s - 1.0)  # 2^k (expm1(r) + 1) - 1; k = 0 gives expm1(r) exactly
-
-
-@njit(cache=True, forceinline=True, error_model="numpy")
 def tanh(x):
     """tanh x for every float64 x (NaN gives NaN); see the module docstring."""
-    ax = abs(x)
-    small = ax < 1.0
-    # expm1(-2|x|) below 1 (t in (-0.87, 0], no cancellation in -t / (t + 2)),
-    # expm1(2|x|) above (clamped: beyond 19.1 the result is +-1 anyway)
-    t = _expm1(-2.0 * ax if small else 2.0 * min(ax, 20.0))
-    z = (0.0 - t) / (t + 2.0) if small else 1.0 - 2.0 / (t + 2.0)  # 0 - t: +0 at x = 0
-    z = 1.0 if ax >= TANH_SATURATION else z
-    z = z if ax == ax else x  # NaN in, NaN out
-    return -z if x < 0.0 else z
+    y = min(abs(x), 20.0)  # beyond 19.1 the result is +-1 anyway
+    a = y + y  # e^(2y) = 2^k e^r, e^r = (E + rO) / (E - rO) (Pade [6/6])
+    k = np.floor(a * _INV_LN2 + 0.5)
+    r = (a - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln 2 / 2 (+ rounding)
+    z = r * r
+    e = 1.0 + z * (_P2 + z * (_P4 + z * _P6))
+    ro = r * (0.5 + z * (_P3 + z * _P5))
+    s = _pow2(k)
+    # tanh y = (e^(2y) - 1) / (e^(2y) + 1), multiplied out: no cancellation for k >= 0
+    # (k = 0: rO / E exactly as written)
+    th = ((s - 1.0) * e + (s + 1.0) * ro) / ((s + 1.0) * e + (s - 1.0) * ro)
+    th = 1.0 if y >= TANH_SATURATION else th
+    th = th if x == x else x  # NaN in, NaN out
+    return -th if x < 0.0 else th
