@@ -2,7 +2,7 @@
 
 With ``pytest -n N`` every xdist worker would otherwise compile each kernel path it
 meets (a fresh checkout has an empty numba cache), the same work N times over. The
-controller instead runs ``python -m ilc_gym.sim.warmup PART`` for the three
+controller instead runs ``python -m ilc_gym.sim.warmup PART`` for the four
 independent parts at once, and the workers load the result from the cache. A plain
 ``pytest`` (no workers) compiles on demand as a user would.
 """

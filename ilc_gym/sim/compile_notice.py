@@ -26,6 +26,7 @@ __all__ = ["install"]
 KERNELS: dict[str, tuple[str, int]] = {
     "kernel": ("continuous trial kernel", 20),
     "digital_kernel": ("digital trial kernel", 20),
+    "digital_simd": ("SIMD digital trial kernel", 20),
 }
 
 

@@ -323,9 +323,11 @@ def _block(
               traj[k, 2, 1])  # fmt: skip
         _sample_lanes(S, nw, tr, lane_ctl, k, noisy, bound, gravity)
         live = False
-        for i in range(nl):  # outputs of sample k
-            b = b0 + i
-            live = live or S[_DEAD * W + i] == 0.0
+        for i in range(nl):  # outputs of sample k (none once a run has diverged, as in
+            b = b0 + i  # the default kernel: what a run writes is its own, not its block's)
+            if S[_DEAD * W + i] != 0.0:
+                continue
+            live = True
             if k > 0:
                 u_next[b, k - 1, 0], u_next[b, k - 1, 1] = S[_F1 * W + i], S[_F2 * W + i]
             if record:
