@@ -202,3 +202,14 @@ def test_make_vec_with_kernel_simd_runs_the_simd_kernel(monkeypatch):
     venv.step(np.zeros((3, 4), np.float32))
     venv.close()
     assert calls == {"simd": 1, "default": 0}
+
+
+def test_bench_compare_kernels_writes_both_kernels_side_by_side(tmp_path, capsys):
+    from ilc_gym.bench.cli import main
+
+    md, js = tmp_path / "k.md", tmp_path / "k.json"
+    argv = ["--no-simulator", "--no-env", "--compare-kernels", "--sizes", "2", "--n-trials", "2",
+            "--repeats", "1", "--md", str(md), "--json", str(js)]  # fmt: skip
+    assert main(argv) == 0
+    text = md.read_text()
+    assert "| default | 2 |" in text and "| simd | 2 |" in text and "Made by `ilc-gym bench" in text

@@ -13,7 +13,8 @@ runs at gains on the digital task's ridge through:
   compares with the cost per RK4 grid step of the continuous one;
 - optionally one trial of the scipy reference of the digital loop.
 
-``ilc-gym bench --digital`` prints it.
+``ilc-gym bench --digital`` prints it (``--kernel simd``: the SIMD kernel's rows);
+:mod:`ilc_gym.bench.kernels` sets the two kernels side by side.
 """
 
 from __future__ import annotations
@@ -41,9 +42,14 @@ def bench_digital(
     batch: int = 64,
     num_envs: int = 16,
     reference_trials: int = 0,
+    kernel: str = "default",
 ) -> dict[str, float]:
-    """Trials/s of the digital kernel, env and vector env, and of the continuous kernel."""
-    sim = DigitalSimulator()
+    """Trials/s of the digital kernel, env and vector env, and of the continuous kernel.
+
+    ``kernel`` picks the digital kernel ("default" or "simd", see
+    :class:`~ilc_gym.sim.digital.DigitalSimulator`) of the kernel, env and vector-env rows.
+    """
+    sim = DigitalSimulator(kernel=kernel)
     gains = np.array([RIDGE_GAINS])
     one = LearningRun(sim, 1, record=False)
     one_rec = LearningRun(sim, 1)
@@ -52,9 +58,9 @@ def bench_digital(
     many_gains = np.ascontiguousarray(np.repeat(gains, batch, axis=0))
     vec_run = LearningRun(sim, num_envs, record=False)
     vec_gains = np.ascontiguousarray(np.repeat(gains, num_envs, axis=0))
-    env = gym.make(DIGITAL_ENV_ID).unwrapped
+    env = gym.make(DIGITAL_ENV_ID, kernel=kernel).unwrapped
     action = env.core.space.to_action(RIDGE_GAINS)
-    venv = gym.make_vec(DIGITAL_ENV_ID, num_envs=num_envs)
+    venv = gym.make_vec(DIGITAL_ENV_ID, num_envs=num_envs, kernel=kernel)
     vec_actions = np.repeat(action[None], num_envs, axis=0)
     cont = ILCSimulator(n_samples=DEFAULT_N_SAMPLES)
     cont_fine = ILCSimulator(n_samples=sim.n_samples)
