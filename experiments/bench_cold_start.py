@@ -11,6 +11,9 @@ Cases (each is a user's first call):
 - ``TT3000ILC-v0 step``: ``gym.make``, ``reset``, one ``step``;
 - ``TT3000DigitalILC-v0 step``: the same on the benchmark;
 - ``... vector step``: ``gym.make_vec(id, 4)``, ``reset``, one batched ``step``;
+- ``TT3000DigitalILC-v0 simd step`` and ``... simd vector step (16 envs)``: the same
+  with the opt-in SIMD kernel (``kernel="simd"``; 16 sub-envs: its parallel blocks
+  compile too); the default cases never compile it;
 - ``all``: every call above in one process (every kernel the package has).
 
 For each case: the wall time of the subprocess, its CPU time (user + system: what the
@@ -46,13 +49,13 @@ import gymnasium as gym
 case = sys.argv[1]
 def run_ilc():
     ilc_gym.run_ilc(ilc_gym.PAPER_GAINS, 2)
-def step(env_id):
-    env = gym.make(env_id)
+def step(env_id, **kw):
+    env = gym.make(env_id, **kw)
     env.reset(seed=0)
     env.step(env.action_space.sample())
     env.close()
-def vstep(env_id):
-    env = gym.make_vec(env_id, num_envs=4)
+def vstep(env_id, n=4, **kw):
+    env = gym.make_vec(env_id, num_envs=n, **kw)
     env.reset(seed=0)
     env.step(env.action_space.sample())
     env.close()
@@ -63,6 +66,9 @@ CASES = {
     "TT3000DigitalILC-v0 step": lambda: step("TT3000DigitalILC-v0"),
     "TT3000ILC-v0 vector step": lambda: vstep("TT3000ILC-v0"),
     "TT3000DigitalILC-v0 vector step": lambda: vstep("TT3000DigitalILC-v0"),
+    "TT3000DigitalILC-v0 simd step": lambda: step("TT3000DigitalILC-v0", kernel="simd"),
+    "TT3000DigitalILC-v0 simd vector step (16 envs)":
+        lambda: vstep("TT3000DigitalILC-v0", 16, kernel="simd"),
 }
 if case == "all":
     for f in CASES.values():
@@ -82,6 +88,8 @@ CASES = (
     "TT3000DigitalILC-v0 step",
     "TT3000ILC-v0 vector step",
     "TT3000DigitalILC-v0 vector step",
+    "TT3000DigitalILC-v0 simd step",
+    "TT3000DigitalILC-v0 simd vector step (16 envs)",
     "all",
 )
 
