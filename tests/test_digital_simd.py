@@ -10,6 +10,7 @@ experiments/results/simd_agreement.md).
 import math
 
 import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 from numba import njit
@@ -117,6 +118,14 @@ def test_simd_runs_give_the_same_bits_at_any_batch_size_and_split():
             sl = slice(start, start + nb)
             part = _runs(sim, gains[sl], offsets[sl], ext[sl], noise=noise[sl])
             _assert_same_bits(part, _rows(full, sl))
+    # one thread: other block sizes (7 runs: one block of 8 lanes, not two of 4)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = _runs(sim, gains[:7], offsets[:7], ext[:7], noise=noise[:7])
+    finally:
+        numba.set_num_threads(threads)
+    _assert_same_bits(one, _rows(full, slice(0, 7)))
     # another split: the runs in reverse order, so each sits in another lane and block
     r = slice(None, None, -1)
     rev = _runs(sim, *(np.ascontiguousarray(a[r]) for a in (gains, offsets, ext)),
@@ -162,6 +171,13 @@ def test_gravity_is_selected_per_lane():
     np.testing.assert_array_equal(lr.u[1:2], alone[2])
     ref = _runs(_sim(**kw), gains[[0, 2]], offsets[[0, 2]], ext[[0, 2]], n_trials=1)[0]
     np.testing.assert_allclose(lr.stats[[0, 2], 0], ref[0][:, 0], rtol=E_MAX_RTOL)
+
+
+def test_blocks_are_whole_registers_and_one_per_thread_where_possible():
+    assert [digital_simd.block_size(nb, 2) for nb in (1, 4, 8, 9, 16, 64, 256)] == [
+        4, 4, 4, 8, 8, 8, 8,
+    ]  # fmt: skip
+    assert digital_simd.block_size(16, 1) == digital_simd.LANES
 
 
 def test_the_kernel_option_is_validated():

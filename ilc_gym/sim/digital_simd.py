@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -47,7 +48,7 @@ from ilc_gym.sim import vecmath as vm
 from ilc_gym.sim.digital_kernel import _backward, _learn, _q_coefficients, _q_start, _q_step
 from ilc_gym.sim.kernel_parts import STATUS_DIVERGED, STATUS_OK, _diverged, _fetch_add
 
-__all__ = ["LANES", "has_gravity", "trial_batch"]
+__all__ = ["LANES", "block_size", "has_gravity", "trial_batch"]
 
 #: runs per block: the slot stride of ``S``, two AVX2 registers of doubles
 LANES = 8
@@ -73,6 +74,14 @@ _VF = 4
 def _lanes(nl):
     """Lanes computed for a block of ``nl`` runs: rounded up to whole registers."""
     return min(W, -(-nl // _VF) * _VF)
+
+
+def block_size(nb: int, threads: int) -> int:
+    """Runs per block for a batch of ``nb`` on ``threads`` threads: up to :data:`LANES`,
+    whole registers, and at least one block per thread where the batch allows (8 runs
+    on 2 threads: two blocks of 4)."""
+    per_thread = -(-nb // max(threads, 1))
+    return min(W, max(_VF, -(-per_thread // _VF) * _VF))
 
 
 def has_gravity(pt: np.ndarray, pe: np.ndarray) -> bool:
@@ -393,15 +402,15 @@ def _block_gravity(
 @njit(cache=True, parallel=True, error_model="numpy")
 def _batch_flat(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
-    status, claimed, vf,
+    status, claimed, bs, vf,
 ):  # fmt: skip
     nb = gains.shape[0]
-    nblk = (nb + W - 1) // W
+    nblk = (nb + bs - 1) // bs
     for _ in prange(nblk):  # blocks handed out by the work queue (_fetch_add)
         blk = _fetch_add(claimed)
         while blk < nblk:
-            b0 = blk * W
-            nl = min(W, nb - b0)
+            b0 = blk * bs
+            nl = min(bs, nb - b0)
             _block_flat(
                 pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau,
                 u_next, stats, status, b0, nl, min(W, -(-nl // vf) * vf),
@@ -412,15 +421,15 @@ def _batch_flat(
 @njit(cache=True, parallel=True, error_model="numpy")
 def _batch_gravity(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
-    status, claimed, vf,
+    status, claimed, bs, vf,
 ):  # fmt: skip
     nb = gains.shape[0]
-    nblk = (nb + W - 1) // W
+    nblk = (nb + bs - 1) // bs
     for _ in prange(nblk):
         blk = _fetch_add(claimed)
         while blk < nblk:
-            b0 = blk * W
-            nl = min(W, nb - b0)
+            b0 = blk * bs
+            nl = min(bs, nb - b0)
             _block_gravity(
                 pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau,
                 u_next, stats, status, b0, nl, min(W, -(-nl // vf) * vf),
@@ -436,9 +445,10 @@ def trial_batch(
     :func:`ilc_gym.sim.digital_kernel.trial_batch` (B >= 1; every per-run array has
     the leading B axis, ``y``, ``q_out``, ``tau`` of length 0 on axis 1: not recorded).
 
-    A batch of at most :data:`LANES` runs is one block on the calling thread; larger
-    batches hand their blocks to the worker threads. Compiled on first use, for
-    gravity only if a run has it.
+    The runs are cut into blocks of :func:`block_size` runs; a batch of one block runs
+    on the calling thread, larger ones hand their blocks to the worker threads (which
+    block runs where changes no bit). Compiled on first use, for gravity only if a run
+    has it.
     """
     args = (
         pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next,
@@ -446,7 +456,8 @@ def trial_batch(
     )  # fmt: skip
     gravity = has_gravity(pt, pe)
     nb = gains.shape[0]
-    if nb <= W:
+    bs = block_size(nb, numba.get_num_threads())
+    if nb <= bs:
         (_block_gravity if gravity else _block_flat)(*args, 0, nb, _lanes(nb))
     else:
-        (_batch_gravity if gravity else _batch_flat)(*args, np.zeros(1, np.int64), _VF)
+        (_batch_gravity if gravity else _batch_flat)(*args, np.zeros(1, np.int64), bs, _VF)
