@@ -32,8 +32,8 @@ results are dropped). The results differ from the default kernel's by the
 approximations' last bits, which the closed loop and the encoder's rounding amplify:
 the agreement is measured in tests/test_digital_simd.py and on the performance page.
 
-The learning update's backward pass (a short linear recursion per run) runs per run
-through the default kernel's own ``_backward``.
+The learning update's backward pass (a short linear recursion per run) is the default
+kernel's ``_backward``, operation for operation, with the block's runs side by side.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ import numpy as np
 from numba import njit, prange
 
 from ilc_gym.sim import vecmath as vm
-from ilc_gym.sim.digital_kernel import _backward, _learn, _q_coefficients, _q_start, _q_step
+from ilc_gym.sim.digital_kernel import _learn, _q_coefficients, _q_start, _q_step
 from ilc_gym.sim.kernel_parts import STATUS_DIVERGED, STATUS_OK, _diverged, _fetch_add
 
 __all__ = ["LANES", "block_size", "has_gravity", "trial_batch"]
@@ -284,6 +284,42 @@ def _last_lanes(S, nw, ts, kq):
         S[_F1 * W + i], S[_F2 * W + i] = f1, f2
 
 
+@njit(cache=True, error_model="numpy")
+def _backward_lanes(u_next, b0, nl, kq, S):
+    """The Q-filter's backward pass and the clip to U^max of the block's live runs, in
+    place: the arithmetic of the default kernel's ``_backward``, run by run, with the
+    runs side by side in the sample loop (each pass is a chain of dependent multiply-
+    adds; the runs' chains overlap). A run whose u_{l+1} is not finite is marked dead.
+    """
+    n = u_next.shape[1]
+    filtered = kq > 0.0
+    bq0, bq1, a1, a2 = _q_coefficients(kq)
+    for i in range(nl):  # each pass starts in the steady state of its last input
+        S[_S1 * W + i], S[_S2 * W + i] = _q_start(bq0, a2, u_next[b0 + i, n - 1, 0])
+        S[_W1 * W + i], S[_W2 * W + i] = _q_start(bq0, a2, u_next[b0 + i, n - 1, 1])
+    for k in range(n - 1, -1, -1):
+        for i in range(nl):
+            if S[_DEAD * W + i] != 0.0:
+                continue
+            b = b0 + i
+            yi = u_next[b, k, 0]
+            zi = u_next[b, k, 1]
+            if filtered:
+                yi, S[_S1 * W + i], S[_S2 * W + i] = _q_step(
+                    bq0, bq1, a1, a2, yi, S[_S1 * W + i], S[_S2 * W + i]
+                )
+                zi, S[_W1 * W + i], S[_W2 * W + i] = _q_step(
+                    bq0, bq1, a1, a2, zi, S[_W1 * W + i], S[_W2 * W + i]
+                )
+            if not (abs(yi) < math.inf and abs(zi) < math.inf):
+                S[_DEAD * W + i] = 1.0
+                continue
+            # anti-windup: a feedforward beyond U^max cannot be applied, so it is not stored
+            umax1, umax2 = S[_UMAX1 * W + i], S[_UMAX2 * W + i]
+            u_next[b, k, 0] = min(max(yi, -umax1), umax1)
+            u_next[b, k, 1] = min(max(zi, -umax2), umax2)
+
+
 @njit(cache=True, forceinline=True, error_model="numpy")
 def _block(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
@@ -356,13 +392,13 @@ def _block(
             _hold_lanes(S, nw, hs, gravity)
     _last_lanes(S, nw, ts, kq)
     for i in range(nl):
+        if S[_DEAD * W + i] == 0.0:
+            u_next[b0 + i, n - 1, 0], u_next[b0 + i, n - 1, 1] = S[_F1 * W + i], S[_F2 * W + i]
+    _backward_lanes(u_next, b0, nl, kq, S)
+    for i in range(nl):
         b = b0 + i
-        if S[_DEAD * W + i] != 0.0:
+        if S[_DEAD * W + i] != 0.0:  # diverged in the trial or in the update
             _diverged(stats[b], bound)
-            status[b] = STATUS_DIVERGED
-            continue
-        u_next[b, n - 1, 0], u_next[b, n - 1, 1] = S[_F1 * W + i], S[_F2 * W + i]
-        if not _backward(u_next[b], kq, ext[b], bound, stats[b]):
             status[b] = STATUS_DIVERGED
             continue
         stats[b, 0] = S[_EMAX * W + i]
