@@ -155,6 +155,17 @@ def test_simd_agrees_with_the_default_kernel():
         np.testing.assert_allclose(s1[:, 0], s2[:, 0], rtol=E_MAX_RTOL, atol=0)
 
 
+def test_the_single_trial_api_runs_the_same_lane_code():
+    sim = _sim(kernel="simd")
+    gains, offsets, ext = _inputs(sim, 1, seed=6)
+    res, _, u_next, y = sim.trial(np.zeros((sim.n_samples, 2)), None, gains[0],
+                                  encoder_offset=offsets[0])  # fmt: skip
+    stats, status, u, y_run = _runs(sim, gains, offsets, ext, n_trials=1)[0]
+    assert res.e_max == stats[0, 0] and not res.diverged and status[0] == 0
+    np.testing.assert_array_equal(u_next, u[0])
+    np.testing.assert_array_equal(y, y_run[0])
+
+
 def test_gravity_is_selected_per_lane():
     """A run without gravity gets the same bits in a batch with gravity as alone."""
     kw = {"plant": "vertical2link_standard", "model": "vertical2link_estimated"}

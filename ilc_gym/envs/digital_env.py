@@ -99,7 +99,10 @@ class TT3000DigitalILCEnv(TT3000ILCEnv):
     ``feedback_delay`` (1 sample), ``substeps`` (1 RK4 step per sample),
     ``encoder_counts`` (2**18; 0 = ideal), ``velocity`` ("difference" | "ideal"),
     ``velocity_cutoff`` (100 Hz; 0 = raw), ``q_filter_cutoff`` (20 Hz; 0 = none),
-    ``encoder_offset`` ("random" | "zero"). ``measurement_noise`` takes
+    ``encoder_offset`` ("random" | "zero"), and ``kernel`` ("default" | "simd"; unset:
+    ``$ILC_GYM_KERNEL`` or "default"), the compiled kernel: "simd" runs a batch's runs
+    side by side in SIMD lanes, several times faster, the same bits at every batch size,
+    within about 1e-9 of the default kernel (docs/performance.md). ``measurement_noise`` takes
     ``[std_q, 0]`` (position noise before quantization). ``robot_family`` ("train" |
     "heldout" with ``heldout_index``) draws the robot per episode as on ``TT3000ILC-v0``,
     here with its feedback delay, encoder resolution and position noise too
