@@ -32,6 +32,12 @@ results are dropped). The results differ from the default kernel's by the
 approximations' last bits, which the closed loop and the encoder's rounding amplify:
 the agreement is measured in tests/test_digital_simd.py and on the performance page.
 
+Most of the time the Coulomb shapes are exactly +-1 (the default kernel's shortcut,
+|dq| >= 20 eps, skips the tanh of about 70 % of the samples). A lane loop cannot skip
+per lane, so each RK4 step is first taken with the signs if the block's previous step
+needed no tanh, and taken again with the tanh if one of its live lanes does now (a few
+times per trial, where a joint starts or stops): the same bits either way.
+
 The learning update's backward pass (a short linear recursion per run) is the default
 kernel's ``_backward``, operation for operation, with the block's runs side by side.
 """
@@ -67,8 +73,9 @@ _VF = 4
     _EMAX, _E1MAX, _E2MAX, _SQ, _UPEAK, _NTORQ, _NJOINT, _DEAD,
     # ... and the per-sample inputs and outputs
     _U1, _U2, _UJ1, _UJ2, _NZ1, _NZ2, _AP1, _AP2, _UC1, _UC2, _T1, _T2, _Y1, _Y2, _F1, _F2,
+    _NQ1, _NQ2, _NV1, _NV2, _EXACT,
     _N_SLOTS,
-) = range(80)  # fmt: skip
+) = range(85)  # fmt: skip
 
 
 def _lanes(nl):
@@ -90,23 +97,33 @@ def has_gravity(pt: np.ndarray, pe: np.ndarray) -> bool:
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _shape(x, code, inv_eps):
-    """Coulomb shape per lane: sign(x) (sign(0) = 0) for code 0, else tanh(x / eps)."""
+def _shape(x, code, inv_eps, sat):
+    """Coulomb shape per lane: sign(x) (sign(0) = 0) for code 0, else tanh(x / eps);
+    and whether it is +-1 exactly, the sign (the tanh saturates: |x / eps| >= 19.1).
+
+    ``sat`` (a constant of the caller): return the sign without computing the tanh; the
+    flag says whether that was right.
+    """
+    r = x * inv_eps
     sgn = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-    th = vm.tanh(x * inv_eps)
-    return sgn if code == 0.0 else th
+    exact = code == 0.0 or abs(r) >= vm.TANH_SATURATION
+    if sat:
+        return sgn, exact
+    th = vm.tanh(r)
+    return (sgn if code == 0.0 else th), exact
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _terms(p, q1, q2, v1, v2, gravity):
-    """Eq. (8) inertia entries and the bias n = b + D dq + g + f of eq. (7), per lane.
+def _terms(p, q1, q2, v1, v2, gravity, sat):
+    """Eq. (8) inertia entries and the bias n = b + D dq + g + f of eq. (7), per lane;
+    the Coulomb shapes' flag of :func:`_shape` last.
 
     ``p`` = (alpha, beta, chi, d1, d2, fc1, fc2, g1, g2, code, 1/eps, position flag).
     """
     s2, c2 = vm.sincos(q2)
     pos = p[11] != 0.0
-    sh1 = _shape(q1 if pos else v1, p[9], p[10])  # f(q1, q2, fc1, fc2) or of dq (eq. 7)
-    sh2 = _shape(q2 if pos else v2, p[9], p[10])
+    sh1, x1 = _shape(q1 if pos else v1, p[9], p[10], sat)  # f(q, fc) or of dq (eq. 7)
+    sh2, x2 = _shape(q2 if pos else v2, p[9], p[10], sat)
     beta = p[1]
     chi = p[2]
     a11 = p[0] + 2.0 * beta * c2
@@ -118,17 +135,18 @@ def _terms(p, q1, q2, v1, v2, gravity):
         on = p[7] != 0.0 or p[8] != 0.0
         n1 = n1 + (p[7] * vm.cos(q1) + p[8] * c12) if on else n1
         n2 = n2 + p[8] * c12 if on else n2
-    return a11, a12, chi, n1, n2, c2
+    return a11, a12, chi, n1, n2, c2, x1 and x2
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _plant(p, q1, q2, v1, v2, t1, t2, gravity):
-    """Eq. (6) solved for ddq under the applied torque (t1, t2) (load included)."""
-    a11, a12, a22, n1, n2, _ = _terms(p, q1, q2, v1, v2, gravity)
+def _plant(p, q1, q2, v1, v2, t1, t2, gravity, sat):
+    """Eq. (6) solved for ddq under the applied torque (t1, t2) (load included), and
+    the shapes' flag of :func:`_shape`."""
+    a11, a12, a22, n1, n2, _, exact = _terms(p, q1, q2, v1, v2, gravity, sat)
     f1 = t1 - n1
     f2 = t2 - n2
     inv = 1.0 / (a11 * a22 - a12 * a12)
-    return (a22 * f1 - a12 * f2) * inv, (a11 * f2 - a12 * f1) * inv
+    return (a22 * f1 - a12 * f2) * inv, (a11 * f2 - a12 * f1) * inv, exact
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -145,27 +163,64 @@ def _params(S, base, i):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _hold_lanes(S, nw, hs, gravity):
-    """One classical RK4 step of eq. (6) over ``hs`` in every lane, torque held."""
+def _hold_lanes(S, nw, hs, gravity, sat):
+    """One classical RK4 step of eq. (6) over ``hs`` in every lane, torque held; the
+    next state goes to the ``_N*`` slots, and to ``_EXACT`` whether all eight Coulomb
+    shapes were exactly +-1. ``sat``: take them so without computing the tanh (the
+    same bits where the flag holds)."""
     hh = 0.5 * hs
     for i in range(nw):
         p = _params(S, _ALPHA, i)
         q1, q2, v1, v2 = S[_Q1 * W + i], S[_Q2 * W + i], S[_V1 * W + i], S[_V2 * W + i]
         t1, t2 = S[_T1 * W + i], S[_T2 * W + i]
-        a1, a2 = _plant(p, q1, q2, v1, v2, t1, t2, gravity)
+        a1, a2, xa = _plant(p, q1, q2, v1, v2, t1, t2, gravity, sat)
         p1 = v1 + hh * a1
         p2 = v2 + hh * a2
-        b1, b2 = _plant(p, q1 + hh * v1, q2 + hh * v2, p1, p2, t1, t2, gravity)
+        b1, b2, xb = _plant(p, q1 + hh * v1, q2 + hh * v2, p1, p2, t1, t2, gravity, sat)
         r1 = v1 + hh * b1
         r2 = v2 + hh * b2
-        c1_, c2_ = _plant(p, q1 + hh * p1, q2 + hh * p2, r1, r2, t1, t2, gravity)
+        c1_, c2_, xc = _plant(p, q1 + hh * p1, q2 + hh * p2, r1, r2, t1, t2, gravity, sat)
         s1 = v1 + hs * c1_
         s2 = v2 + hs * c2_
-        d1_, d2_ = _plant(p, q1 + hs * r1, q2 + hs * r2, s1, s2, t1, t2, gravity)
-        S[_Q1 * W + i] = q1 + hs / 6.0 * (v1 + 2.0 * p1 + 2.0 * r1 + s1)
-        S[_Q2 * W + i] = q2 + hs / 6.0 * (v2 + 2.0 * p2 + 2.0 * r2 + s2)
-        S[_V1 * W + i] = v1 + hs / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1_ + d1_)
-        S[_V2 * W + i] = v2 + hs / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2_ + d2_)
+        d1_, d2_, xd = _plant(p, q1 + hs * r1, q2 + hs * r2, s1, s2, t1, t2, gravity, sat)
+        S[_NQ1 * W + i] = q1 + hs / 6.0 * (v1 + 2.0 * p1 + 2.0 * r1 + s1)
+        S[_NQ2 * W + i] = q2 + hs / 6.0 * (v2 + 2.0 * p2 + 2.0 * r2 + s2)
+        S[_NV1 * W + i] = v1 + hs / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1_ + d1_)
+        S[_NV2 * W + i] = v2 + hs / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2_ + d2_)
+        S[_EXACT * W + i] = 1.0 if (xa and xb and xc and xd) else 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _hold(S, nw, hs, gravity, guess):
+    """The RK4 step of every lane (:func:`_hold_lanes`), state updated in place.
+
+    Near rest the Coulomb shapes need the tanh; in motion (|dq| >= 19.1 eps, most
+    samples) they are the sign. With ``guess`` the step is first taken with the signs;
+    if a shape of a live lane was not exact, it is taken again with the tanh. Either way
+    every lane gets the bits of the step with the tanh: which path a block takes
+    changes no result. Returns whether every live lane's shapes were exact (the guess
+    for the next step).
+    """
+    exact = False
+    if guess:
+        _hold_lanes(S, nw, hs, gravity, True)
+        exact = _all_exact(S, nw)
+    if not exact:
+        _hold_lanes(S, nw, hs, gravity, False)
+        exact = _all_exact(S, nw)
+    for i in range(nw):
+        S[_Q1 * W + i], S[_Q2 * W + i] = S[_NQ1 * W + i], S[_NQ2 * W + i]
+        S[_V1 * W + i], S[_V2 * W + i] = S[_NV1 * W + i], S[_NV2 * W + i]
+    return exact
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _all_exact(S, nw):
+    """Whether every live lane's shapes were exact (a diverged lane's never matter)."""
+    exact = True
+    for i in range(nw):
+        exact = exact and (S[_EXACT * W + i] != 0.0 or S[_DEAD * W + i] != 0.0)
+    return exact
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -227,7 +282,7 @@ def _sample_lanes(S, nw, tr, ctl, k, noisy, bound, gravity):
         # eq. (3): u_c = A_hat(y) [ddq_d + Kv (dq_d - z) + Kp (q_d - y)] + n_hat(y, z)
         pe = _params(S, _MALPHA, i)
         kp, kv = S[_KP * W + i], S[_KV * W + i]
-        h11, h12, h22, m1, m2, c2 = _terms(pe, y1, y2, z1, z2, gravity)
+        h11, h12, h22, m1, m2, c2, _ = _terms(pe, y1, y2, z1, z2, gravity, False)
         w1 = ddqd1 + kv * (dqd1 - z1) + kp * (qd1 - y1)
         w2 = ddqd2 + kv * (dqd2 - z2) + kp * (qd2 - y2)
         uc1 = h11 * w1 + h12 * w2 + m1
@@ -338,6 +393,7 @@ def _block(
     S = np.zeros(_N_SLOTS * W)
     ring = np.zeros((max(delay, 1), 2, W))  # feedback torques waiting to be applied
     slot = 0
+    guess = False  # take the next RK4 step with the Coulomb shapes' signs (see _hold)
     bq0, _, _, bq2 = _q_coefficients(kq)
     for i in range(nw):
         b = b0 + min(i, nl - 1)  # padding lanes copy the block's first run (dropped)
@@ -389,7 +445,7 @@ def _block(
         if k == n - 1:
             break
         for _ in range(m):
-            _hold_lanes(S, nw, hs, gravity)
+            guess = _hold(S, nw, hs, gravity, guess)
     _last_lanes(S, nw, ts, kq)
     for i in range(nl):
         if S[_DEAD * W + i] == 0.0:
