@@ -10,6 +10,7 @@ experiments/results/simd_agreement.md).
 import math
 
 import gymnasium as gym
+import llvmlite.binding as llvm
 import numba
 import numpy as np
 import pytest
@@ -240,3 +241,21 @@ def test_bench_compare_kernels_writes_both_kernels_side_by_side(tmp_path, capsys
     assert main(argv) == 0
     text = md.read_text()
     assert "| default | 2 |" in text and "| simd | 2 |" in text and "Made by `ilc-gym bench" in text
+
+
+@pytest.mark.skipif(
+    "avx2" not in llvm.get_host_cpu_features().flatten(),
+    reason="the packed-instruction check is for AVX2 hosts",
+)
+def test_the_rk4_lane_loop_compiles_to_packed_avx2_instructions():
+    """LLVM vectorizes the lane loop (4 doubles per ymm register), not only unrolls it."""
+
+    @njit(error_model="numpy")  # not cached: numba shows no assembly of cached code
+    def hold(S, nw, hs):
+        digital_simd._hold_lanes(S, nw, hs, False, False)
+
+    S = np.zeros(digital_simd._N_SLOTS * digital_simd.LANES)
+    hold(S, 8, 1e-3)
+    asm = hold.inspect_asm(hold.signatures[0])
+    packed = [ln for ln in asm.splitlines() if "ymm" in ln and ("vmulpd" in ln or "vdivpd" in ln)]
+    assert len(packed) > 100
