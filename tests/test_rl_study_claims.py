@@ -32,21 +32,21 @@ def test_the_report_is_what_the_job_files_give():
 
     store = JobStore(FOLDER / "jobs", describe=lambda k: {"key": k, "judged_on": "test set"})
     records = {p.stem: store.load(p.stem) for p in sorted((FOLDER / "jobs").glob("*.json"))}
-    assert len(records) == 27
+    assert len(records) == 34 and "the committed folder holds the 34 done so far" in DOC
     assert json.loads(json.dumps(rl_study.summarize(records))) == S
     assert (FOLDER / "rl_study.md").read_text() == rl_study.render(S)
 
 
 def test_ppo_on_the_benchmark():
     r = S["digital"]["ppo-zoo"]
-    assert r["n_seeds"] == 3 and all(s == 301_056 for s in r["selected_train_steps"])
+    last = sum(s == 301_056 for s in r["selected_train_steps"])
+    assert r["n_seeds"] == 5 and last == 4 and 200_080 in r["selected_train_steps"]
+    assert "four of the five seeds chose their last checkpoint" in DOC
     assert min(r["vs_best-constants"]["per_seed"]) > 0  # every seed beats the constants
     vb, vs = _pm(r["vs_best-constants"]), r["vs_cmaes-switch"]
     short = f"{-vs['mean']:.2f} ± {vs['se_seeds']:.2f} short of"
     for text in (DOC, README):
-        assert f"beats the best constants by {vb} on the test set (3 seeds)" in text or (
-            f"constants by {vb} on the test set (3 seeds)" in text
-        )
+        assert f"constants by {vb} on the test set (5 seeds)" in text
         assert short in text
     lo, hi = min(r["vs_best-constants"]["per_seed"]), max(r["vs_best-constants"]["per_seed"])
     assert f"(by {lo:+.2f} to {hi:+.2f}), {vb} in all" in DOC
@@ -59,9 +59,13 @@ def test_the_robot_family_and_v0():
     assert f"robust constants by {_pm(fam['vs_best-constants'])}" in DOC
     assert f"switch rule by {_pm(fam['vs_cmaes-switch'])}" in DOC
     assert f"{_share(fam)} of the headroom" in DOC
+    assert f"(4 seeds) beats the robust constants by {_pm(fam['vs_best-constants'])}" in DOC
     v0 = S["v0"]["ppo-zoo"]
-    assert f"(2 seeds) {v0['mean']:.3f}" in README and f"returns {v0['mean']:.3f}," in DOC
-    assert "-11.161 over 2 seeds" in DOC and v0["n_seeds"] == 2 and round(v0["mean"], 3) == -11.161
+    per = v0["test_means"]
+    assert v0["n_seeds"] == 5 and round(v0["mean"], 3) == -11.187
+    assert f"(5 seeds) {v0['mean']:.3f}" in README and "-11.187 over 5 seeds" in DOC
+    assert f"it returns {v0['mean']:.3f} ({min(per):.3f} to {max(per):.3f}), " in DOC
+    assert f"{_pm(v0['vs_best-constants'])} over the best" in DOC
 
 
 def test_sac_and_td3_answer_their_start_and_the_ablation():
