@@ -44,15 +44,18 @@ kernel's ``_backward``, operation for operation, with the block's runs side by s
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ilc_gym.sim import vecmath as vm
 from ilc_gym.sim.digital_kernel import _learn, _q_coefficients, _q_start, _q_step
-from ilc_gym.sim.kernel_parts import STATUS_DIVERGED, STATUS_OK, _diverged, _fetch_add
+from ilc_gym.sim.kernel_parts import STATUS_DIVERGED, STATUS_OK, _diverged
 
 __all__ = ["LANES", "block_size", "has_gravity", "trial_batch"]
 
@@ -467,7 +470,7 @@ def _block(
         status[b] = STATUS_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _block_flat(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
     status, b0, nl, nw,
@@ -479,7 +482,7 @@ def _block_flat(
     )  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _block_gravity(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
     status, b0, nl, nw,
@@ -491,44 +494,6 @@ def _block_gravity(
     )  # fmt: skip
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _batch_flat(
-    pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
-    status, claimed, bs, vf,
-):  # fmt: skip
-    nb = gains.shape[0]
-    nblk = (nb + bs - 1) // bs
-    for _ in prange(nblk):  # blocks handed out by the work queue (_fetch_add)
-        blk = _fetch_add(claimed)
-        while blk < nblk:
-            b0 = blk * bs
-            nl = min(bs, nb - b0)
-            _block_flat(
-                pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau,
-                u_next, stats, status, b0, nl, min(W, -(-nl // vf) * vf),
-            )  # fmt: skip
-            blk = _fetch_add(claimed)
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def _batch_gravity(
-    pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
-    status, claimed, bs, vf,
-):  # fmt: skip
-    nb = gains.shape[0]
-    nblk = (nb + bs - 1) // bs
-    for _ in prange(nblk):
-        blk = _fetch_add(claimed)
-        while blk < nblk:
-            b0 = blk * bs
-            nl = min(bs, nb - b0)
-            _block_gravity(
-                pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau,
-                u_next, stats, status, b0, nl, min(W, -(-nl // vf) * vf),
-            )  # fmt: skip
-            blk = _fetch_add(claimed)
-
-
 def trial_batch(
     pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next, stats,
     status,
@@ -537,19 +502,47 @@ def trial_batch(
     :func:`ilc_gym.sim.digital_kernel.trial_batch` (B >= 1; every per-run array has
     the leading B axis, ``y``, ``q_out``, ``tau`` of length 0 on axis 1: not recorded).
 
-    The runs are cut into blocks of :func:`block_size` runs; a batch of one block runs
-    on the calling thread, larger ones hand their blocks to the worker threads (which
-    block runs where changes no bit). Compiled on first use, for gravity only if a run
-    has it.
+    The runs are cut into blocks of :func:`block_size` runs, which the calling thread
+    and ``numba.get_num_threads() - 1`` helper threads claim one at a time from a
+    shared counter (a slower vCPU takes fewer; which thread runs which block changes no
+    bit). The blocks are plain compiled functions that release the GIL, not a numba
+    parallel loop, so the first use compiles one function and no parallel region.
+    Compiled on first use, for gravity only if a run has it.
     """
     args = (
         pt, pe, traj, ctl, x0, offset, u, gains, bound, ext, noise, y, q_out, tau, u_next,
         stats, status,
     )  # fmt: skip
     gravity = has_gravity(pt, pe)
+    block = _block_gravity if gravity else _block_flat
     nb = gains.shape[0]
-    bs = block_size(nb, numba.get_num_threads())
-    if nb <= bs:
-        (_block_gravity if gravity else _block_flat)(*args, 0, nb, _lanes(nb))
-    else:
-        (_batch_gravity if gravity else _batch_flat)(*args, np.zeros(1, np.int64), bs, _VF)
+    threads = numba.get_num_threads()
+    bs = block_size(nb, threads)
+    nblk = -(-nb // bs)
+    claimed = itertools.count()  # the work queue: each thread claims the next block
+
+    def work() -> None:
+        while (blk := next(claimed)) < nblk:
+            b0 = blk * bs
+            nl = min(bs, nb - b0)
+            block(*args, b0, nl, _lanes(nl))
+
+    helpers = [_pool(threads - 1).submit(work) for _ in range(min(threads, nblk) - 1)]
+    work()  # the calling thread takes blocks too
+    for h in helpers:
+        h.result()
+
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_KEY: tuple[int, int] = (0, 0)
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    """The helper threads of :func:`trial_batch` (the blocks release the GIL): ``n`` of
+    them, made again after a fork (a child has none of its parent's threads)."""
+    global _POOL, _POOL_KEY
+    key = (os.getpid(), n)
+    if _POOL is None or _POOL_KEY != key:
+        _POOL = ThreadPoolExecutor(max_workers=max(n, 1), thread_name_prefix="ilc-gym-simd")
+        _POOL_KEY = key
+    return _POOL
