@@ -4,10 +4,11 @@ The same trial as :mod:`ilc_gym.sim.digital_kernel` (eq. (3) feedback at the sam
 zero-order hold, delay, encoder, velocity filter, eq. (1) saturation, eq. (6) by RK4
 between samples, eq. (2) update through the zero-phase Q-filter; the module docstring
 there gives the equations), with the loops turned inside out: the sample loop is the
-outer loop and each step runs across a block of :data:`LANES` runs, one run per SIMD
-lane. The per-run state, parameters, filters and statistics of a block live in one
-flat array ``S`` (slot ``j`` of lane ``i`` at ``S[j * LANES + i]``), so that the lane
-loops touch a single array at constant offsets: LLVM proves them free of aliasing and
+outer loop and each step runs across a block of up to :data:`LANES` runs, one run per
+SIMD lane; the blocks of a batch are spread over the threads (:func:`trial_batch`).
+The per-run state, parameters, filters and statistics of a block live in one flat
+array ``S`` (slot ``j`` of lane ``i`` at ``S[j * LANES + i]``), so that the lane loops
+touch a single array at constant offsets: LLVM proves them free of aliasing and
 vectorizes them (4 doubles per AVX2 register; check with ``inspect_asm``, packed
 ``vmulpd``/``vdivpd`` on ``ymm``). The sines, cosines and tanh are the branch-free
 approximations of :mod:`ilc_gym.sim.vecmath` (libm calls would keep the loops scalar),
