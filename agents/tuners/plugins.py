@@ -498,7 +498,7 @@ class Task:
     def validate(self, predictor: Any, n: int | None = None, **interface: Any) -> np.ndarray:
         """Returns of a predictor (SB3's ``predict(obs, deterministic=True)``) played
         closed loop on the task's validation episodes
-        (:func:`agents.tuners.evaluate.validation_sets`: ``n`` validation seeds, or on
+        (``agents.tuners.evaluate.validation_sets``: ``n`` validation seeds, or on
         the robot family its validation draws), for model selection. The seeds are held
         out from training and disjoint from the test set. Charged the trials the batch
         simulated; refused as :meth:`play` refuses a batch that does not fit."""
