@@ -32,7 +32,7 @@ def test_the_report_is_what_the_job_files_give():
 
     store = JobStore(FOLDER / "jobs", describe=lambda k: {"key": k, "judged_on": "test set"})
     records = {p.stem: store.load(p.stem) for p in sorted((FOLDER / "jobs").glob("*.json"))}
-    assert len(records) == 34 and "the committed folder holds the 34 done so far" in DOC
+    assert len(records) == 37 and "the committed folder holds the 37 done so far" in DOC
     assert json.loads(json.dumps(rl_study.summarize(records))) == S
     assert (FOLDER / "rl_study.md").read_text() == rl_study.render(S)
 
@@ -59,7 +59,7 @@ def test_the_robot_family_and_v0():
     assert f"robust constants by {_pm(fam['vs_best-constants'])}" in DOC
     assert f"switch rule by {_pm(fam['vs_cmaes-switch'])}" in DOC
     assert f"{_share(fam)} of the headroom" in DOC
-    assert f"(4 seeds) beats the robust constants by {_pm(fam['vs_best-constants'])}" in DOC
+    assert f"(5 seeds) beats the robust constants by {_pm(fam['vs_best-constants'])}" in DOC
     v0 = S["v0"]["ppo-zoo"]
     per = v0["test_means"]
     assert v0["n_seeds"] == 5 and round(v0["mean"], 3) == -11.187
