@@ -80,3 +80,16 @@ def test_sac_and_td3_answer_their_start_and_the_ablation():
     assert (
         f"together return {abl['zoo']['mean']:.2f}, {_pm(abl['zoo']['vs_best-constants'])}" in DOC
     )
+
+
+def test_ppo_trained_to_a_million_steps():
+    long = json.loads((ROOT / "experiments/results/rl_study_long/rl_study.json").read_text())
+    r = long["summary"]["digital"]["ppo-zoo"]
+    assert r["n_seeds"] == 1 and r["selected_train_steps"] == [375_136]
+    assert r["train_steps"] == [1_001_472] and round(r["wall_s"][0] / 60) == 46
+    assert "(seed 0, 46 minutes," in DOC
+    assert f"returns {r['mean']:.3f} on the test set" in DOC
+    assert f"+{r['vs_best-constants']['mean']:.2f} over the best constants" in DOC
+    assert f"{-r['vs_cmaes-switch']['mean']:.2f} short of the switch rule" in DOC
+    short = S["digital"]["ppo-zoo"]["vs_best-constants"]["per_seed"][0]  # seed 0, 3e5 steps
+    assert f"(the same seed at 300,000 steps: {short:+.2f})" in DOC
