@@ -322,6 +322,19 @@ SEQUENTIAL_TASKS = {
 }
 
 
+def _task_source(folder: Path, kind: str, task: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One archive source of a study folder's ``task`` (a name of :data:`SEQUENTIAL_TASKS`),
+    its runs checked."""
+    for r in runs:
+        check_archive_run(r)
+    src = {"name": folder.name, "kind": kind, "task_name": task,
+           "env_kwargs": SEQUENTIAL_TASKS[task], "command": _command_text(folder),
+           "runs": runs}  # fmt: skip
+    if task == "family":  # trained on the family's training robots, judged on held-out
+        src["judged_on"] = "held-out draws 0-15 x seeds 9000-9002 (ilc-gym headroom)"
+    return src
+
+
 def _sequential_source(folder: Path, config: dict[str, Any]) -> list[dict[str, Any]]:
     from agents.tuners.evaluate import verdict
 
@@ -352,14 +365,7 @@ def _sequential_source(folder: Path, config: dict[str, Any]) -> list[dict[str, A
                          "test": test, "answer": None,
                          "no_answer": "a residual RL policy (its model file is not in the "
                          "archive), so its verdict cannot be judged again"})  # fmt: skip
-        for r in runs:
-            check_archive_run(r)
-        src = {"name": folder.name, "kind": "sequential", "task_name": task,
-               "env_kwargs": SEQUENTIAL_TASKS[task], "command": _command_text(folder),
-               "runs": runs}  # fmt: skip
-        if task == "family":  # trained on the family's training robots, judged on held-out
-            src["judged_on"] = "held-out draws 0-15 x seeds 9000-9002 (ilc-gym headroom)"
-        out.append(src)
+        out.append(_task_source(folder, "sequential", task, runs))
     return out
 
 
@@ -386,14 +392,7 @@ def _rl_study_source(folder: Path, config: dict[str, Any]) -> list[dict[str, Any
                          "test": test, "answer": None,
                          "no_answer": "an RL policy played closed loop (its model file is not "
                          "in the archive), so its verdict cannot be judged again"})  # fmt: skip
-        for r in runs:
-            check_archive_run(r)
-        src = {"name": folder.name, "kind": "rl-study", "task_name": task,
-               "env_kwargs": SEQUENTIAL_TASKS[task], "command": _command_text(folder),
-               "runs": runs}  # fmt: skip
-        if task == "family":
-            src["judged_on"] = "held-out draws 0-15 x seeds 9000-9002 (ilc-gym headroom)"
-        out.append(src)
+        out.append(_task_source(folder, "rl-study", task, runs))
     return out
 
 
